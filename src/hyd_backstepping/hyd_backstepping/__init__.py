@@ -1,0 +1,1 @@
+"""hyd_backstepping."""

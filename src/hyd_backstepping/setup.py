@@ -1,0 +1,20 @@
+from setuptools import setup
+
+package_name = "hyd_backstepping"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=[package_name],
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="hyd-rig maintainers",
+    maintainer_email="maintainers@hyd-rig.org",
+    description="hyd_backstepping",
+    license="Apache-2.0",
+    entry_points={"console_scripts": []},
+)
