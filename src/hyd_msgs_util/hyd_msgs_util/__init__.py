@@ -1,0 +1,1 @@
+"""hyd-rig shared layer: the topic contract, SI units, config loading, recording and analysis."""

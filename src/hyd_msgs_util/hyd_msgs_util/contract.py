@@ -1,0 +1,68 @@
+"""The topic contract of the hyd-rig graph: names, standard message types, channels, units, QoS.
+
+Every node takes its topic names, types and QoS from here; README.md's topic table mirrors it.
+Values are SI (m, s, Pa, V); pressures are absolute. QoS follows REP 2003: sensor data best-effort
+keep-last, commands reliable, state that a late joiner must see (valve pattern, load setpoint,
+safety state) latched with transient_local.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE)
+"""Measured data at the control rate: the newest matters, a late sample is worthless."""
+
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+"""Commands: delivered or visibly not (a best-effort command could vanish silently)."""
+
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""State a node that starts later must still see (the last value is kept for it)."""
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the contract (`type_name` is the ROS interface name, for docs and bags)."""
+
+    name: str
+    type_name: str
+    qos: QoSProfile
+    channels: str
+    publisher: str
+
+
+SAMPLE = Topic("/hyd/sample", "sensor_msgs/msg/JointState", SENSOR_QOS,
+               "name/position: x_c [m], p_A, p_B (optional), p_L [Pa abs], alpha [m], "
+               "end_left, end_right [0/1], x_raw [m]; header.stamp = sampling instant",
+               "simulator or I/O bridge")
+PUMP_VOLTAGE = Topic("/hyd/actuator/pump_voltage", "sensor_msgs/msg/JointState", COMMAND_QOS,
+                     "name/position: u_pump [V], +-10 V; header.stamp = stamp of the sample it answers",
+                     "controller (later: the selector)")
+VALVES = Topic("/hyd/actuator/valves", "std_msgs/msg/UInt8MultiArray", LATCHED_QOS,
+               "data: V0..V6 (0/1), V0 first (seed 000 Table 6)", "mode selector / set-up")
+LOAD_PRESSURE = Topic("/hyd/actuator/load_pressure", "sensor_msgs/msg/FluidPressure", LATCHED_QOS,
+                      "fluid_pressure: load pressure setpoint p_L,set [Pa abs]", "mode selector / set-up")
+GROUND_TRUTH = Topic("/hyd/sim/ground_truth", "sensor_msgs/msg/JointState", SENSOR_QOS,
+                     "name/position: x [m], v [m/s], p_A, p_B, p_L [Pa abs], alpha [m], "
+                     "alpha_dot [m/s]; true, noise-free; same stamp as the sample",
+                     "simulator only")
+CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", SENSOR_QOS,
+              "clock: simulated time (lockstep mode)", "simulator (lockstep)")
+DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", COMMAND_QOS,
+                    "status[]: one entry per node, 1 Hz", "every node")
+
+TOPICS: tuple[Topic, ...] = (SAMPLE, PUMP_VOLTAGE, VALVES, LOAD_PRESSURE, GROUND_TRUTH, CLOCK,
+                             DIAGNOSTICS)
+
+SIM_RESET_SERVICE = "/hyd/sim/reset"
+"""std_srvs/srv/Trigger: restore the simulator's initial state (time restarts at 0)."""
+
+PUMP_CHANNEL = "u_pump"
+"""Name of the single channel of a pump voltage command."""
