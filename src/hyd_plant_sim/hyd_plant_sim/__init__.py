@@ -1,0 +1,1 @@
+"""hyd-rig plant: the electro-hydraulic rig model (seed 000 eq. 21-22) and its simulator node."""
