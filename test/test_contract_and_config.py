@@ -1,0 +1,117 @@
+"""The topic contract's message helpers, the sample layout and the parameter-file reader."""
+import math
+from pathlib import Path
+
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt8MultiArray
+
+from hyd_msgs_util import contract, messages
+from hyd_msgs_util.config_files import ConfigError, read_parameter_file
+from hyd_msgs_util.sample import SAMPLE_CHANNELS, MeasuredSample
+from hyd_msgs_util.valve_modes import ValveModeError, default_mode_table
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def sample(**kw):
+    base = dict(stamp_ns=1_500_000_123, x=0.25, p_a=52e5, p_b=2e5, p_l=50e5, alpha=0.003,
+                end_left=False, end_right=True, x_raw=0.3734)
+    base.update(kw)
+    return MeasuredSample(**base)
+
+
+def test_sample_round_trip_keeps_every_channel_and_stamp():
+    s = sample()
+    msg = messages.sample_to_msg(s)
+    assert list(msg.name) == list(SAMPLE_CHANNELS)
+    assert messages.sample_from_msg(msg) == s
+
+
+def test_sample_without_p_b_round_trips():
+    s = sample(p_b=None)
+    assert "p_B" not in messages.sample_to_msg(s).name
+    assert messages.sample_from_msg(messages.sample_to_msg(s)).p_b is None
+
+
+@pytest.mark.parametrize("mutate, words", [
+    (lambda m: m.position.__setitem__(1, math.nan), "not finite"),
+    (lambda m: setattr(m, "position", list(m.position)[:-1]), "values"),
+    (lambda m: m.name.__setitem__(0, "x_wrong"), "unknown channel"),
+    (lambda m: setattr(m, "name", [n for n in m.name if n != "p_A"]) or
+     setattr(m, "position", list(m.position)[:-1]), "missing"),
+    (lambda m: m.position.__setitem__(6, 0.5), "end switch"),
+])
+def test_malformed_samples_are_refused_with_reason(mutate, words):
+    msg = messages.sample_to_msg(sample())
+    msg.name = list(msg.name)
+    msg.position = list(msg.position)
+    mutate(msg)
+    with pytest.raises(messages.MessageError, match=words):
+        messages.sample_from_msg(msg)
+
+
+def test_pump_voltage_message():
+    stamp, u = messages.pump_voltage_from_msg(messages.pump_voltage_msg(-3.5, 42))
+    assert (stamp, u) == (42, -3.5)
+    with pytest.raises(messages.MessageError):
+        messages.pump_voltage_from_msg(messages.pump_voltage_msg(math.inf, 0))
+    two = JointState(name=["u_pump", "other"], position=[1.0, 2.0])
+    with pytest.raises(messages.MessageError, match="exactly"):
+        messages.pump_voltage_from_msg(two)
+
+
+def test_valve_messages_validate_patterns():
+    assert messages.valves_from_msg(messages.valves_msg([1, 0, 0, 0, 0, 0, 1])) == (1, 0, 0, 0, 0, 0, 1)
+    with pytest.raises(messages.MessageError):
+        messages.valves_from_msg(UInt8MultiArray(data=bytes([1, 0])))
+    with pytest.raises(messages.MessageError):
+        messages.valves_from_msg(UInt8MultiArray(data=bytes([3, 0, 0, 0, 0, 0, 1])))
+
+
+def test_qos_follows_rep2003():
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+    assert contract.SAMPLE.qos.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert contract.PUMP_VOLTAGE.qos.reliability == ReliabilityPolicy.RELIABLE
+    for t in (contract.VALVES, contract.LOAD_PRESSURE):
+        assert t.qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+
+
+def test_readme_topic_table_lists_every_contract_topic():
+    readme = (ROOT / "README.md").read_text()
+    for t in contract.TOPICS:
+        row = next((line for line in readme.splitlines() if line.startswith(f"| `{t.name}`")), None)
+        assert row is not None, f"README has no row for {t.name}"
+        assert t.type_name in row, f"README row of {t.name} lacks {t.type_name}"
+
+
+def test_mode_table_matches_the_manual():
+    table = default_mode_table()
+    manual = {1: "1000001", 2: "0000001", 3: "0001101", 4: "0100001", 5: "0010101"}  # Table 6
+    for n, text in manual.items():
+        assert "".join(map(str, table.mode(n).pattern)) == text
+        assert table.mode_for_pattern(table.mode(n).pattern).number == n
+    with pytest.raises(ValveModeError):
+        table.mode(6)
+
+
+def test_parameter_file_reader(tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("/**:\n  ros__parameters:\n    a: {b: 1e5, c: [1, 2]}\n"
+                 "node:\n  ros__parameters:\n    a: {b: 3.5}\n    d: true\n")
+    assert read_parameter_file(f, "other") == {"a.b": 1e5, "a.c": [1, 2]}
+    assert read_parameter_file(f, "node") == {"a.b": 3.5, "a.c": [1, 2], "d": True}
+    assert isinstance(read_parameter_file(f, "other")["a.b"], float)  # 1e5 is a double, as rcl reads it
+
+
+@pytest.mark.parametrize("text, words", [
+    ("a: [unclosed", "not valid YAML"),
+    ("- 1\n- 2\n", "top level"),
+    ("node:\n  params: {}\n", "ros__parameters"),
+])
+def test_malformed_parameter_files_name_the_file(tmp_path, text, words):
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    with pytest.raises(ConfigError, match=words) as err:
+        read_parameter_file(f, "node")
+    assert "bad.yaml" in str(err.value)
