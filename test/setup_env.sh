@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Set up hyd-rig on a fresh machine, or bring an existing set-up up to date. Idempotent.
+#   1. a Python venv (.venv, or $HYD_RIG_VENV) with config/requirements.txt (re-installed when it changes),
+#   2. `colcon build` of src/ into build/ and install/ (the layout `ros2 run` uses),
+#   3. a check that colcon sees all four packages as ament_python.
+# Source it (`. test/setup_env.sh`) to get the environment; run it to just set up.
+set -euo pipefail
+HYD_RIG_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${HYD_RIG_VENV:-$HYD_RIG_ROOT/.venv}"
+PY="${HYD_RIG_PYTHON:-$(command -v python3.11 || command -v python3)}"
+REQ="$HYD_RIG_ROOT/config/requirements.txt"
+
+say() { printf '[setup] %s\n' "$*"; }
+
+if [ ! -x "$VENV/bin/python" ]; then
+  say "creating venv $VENV with $("$PY" --version 2>&1)"
+  "$PY" -m venv "$VENV"
+fi
+want="$(sha256sum "$REQ" | cut -d' ' -f1)"
+have="$(cat "$VENV/.hyd-rig-requirements" 2>/dev/null || true)"
+if [ "$want" != "$have" ]; then
+  say "installing config/requirements.txt into $VENV"
+  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$REQ"
+  echo "$want" > "$VENV/.hyd-rig-requirements"
+fi
+
+# shellcheck disable=SC1091
+set +u; . "$VENV/bin/activate"; set -u
+cd "$HYD_RIG_ROOT"
+mkdir -p log
+say "colcon build (src/ -> install/)"
+if ! colcon build --base-paths src --event-handlers console_cohesion- summary- > log/colcon-build.txt 2>&1; then
+  cat log/colcon-build.txt; say "colcon build FAILED"; exit 1
+fi
+types="$(colcon list --base-paths src)"
+if [ "$(printf '%s\n' "$types" | grep -c '(ros.ament_python)')" -ne 4 ]; then
+  printf '%s\n' "$types"; say "colcon does not see four ament_python packages (check package.xml)"; exit 1
+fi
+set +u; . "$HYD_RIG_ROOT/install/setup.bash"; set -u
+say "ready: $(python --version), $(printf '%s\n' "$types" | wc -l) packages built"
