@@ -191,7 +191,3 @@ class ParameterBinder:
             if self.on_change:
                 self.on_change(changed)
 
-
-def prefixed(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:
-    """The entries whose names start with `prefix` (kept whole)."""
-    return {k: v for k, v in values.items() if k.startswith(prefix)}
