@@ -6,4 +6,4 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck disable=SC1091
 . "$here/setup_env.sh"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-exec "$HYD_RIG_ROOT/install/hyd_msgs_util/lib/hyd_msgs_util/main_job" "$@"
+exec "$HYD_RIG_ROOT/install/hyd_backstepping/lib/hyd_backstepping/main_job" "$@"

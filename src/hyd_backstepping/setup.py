@@ -14,7 +14,14 @@ setup(
     zip_safe=True,
     maintainer="hyd-rig maintainers",
     maintainer_email="maintainers@hyd-rig.org",
-    description="hyd_backstepping",
+    description="hyd-rig controllers, reference trajectories, experiments",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": [
+            "controller = hyd_backstepping.controller_node:main",
+            "reference = hyd_backstepping.reference_node:main",
+            "main_job = hyd_backstepping.main_job:main",
+            "composed = hyd_backstepping.composed:main",
+        ],
+    },
 )

@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer="hyd-rig maintainers",
     maintainer_email="maintainers@hyd-rig.org",
-    description="hyd_io_bridge",
+    description="hyd-rig valve selector and hardware I/O bridge",
     license="Apache-2.0",
     entry_points={"console_scripts": []},
 )

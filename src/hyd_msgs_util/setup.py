@@ -21,9 +21,5 @@ setup(
     maintainer_email="maintainers@hyd-rig.org",
     description="hyd-rig topic contract, shared helpers, recording and analysis",
     license="Apache-2.0",
-    entry_points={
-        "console_scripts": [
-            "main_job = hyd_msgs_util.main_job:main",
-        ],
-    },
+    entry_points={"console_scripts": []},
 )

@@ -85,20 +85,26 @@ def flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def read_parameter_file(path: Path | str, node_name: str) -> dict[str, Any]:
-    """Flat parameters for `node_name` from one ROS parameter file: `/**` first, then the node's key.
-
-    Raises ConfigError naming the file (and key) if it cannot be read or is not in the ROS format.
-    """
+def load_yaml(path: Path | str) -> Any:
+    """A YAML file's content, numbers read as rcl reads them; ConfigError names the file."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
     try:
-        tree = yaml.load(text, Loader=_RosYamlLoader)
+        return yaml.load(text, Loader=_RosYamlLoader)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+
+
+def read_parameter_file(path: Path | str, node_name: str) -> dict[str, Any]:
+    """Flat parameters for `node_name` from one ROS parameter file: `/**` first, then the node's key.
+
+    Raises ConfigError naming the file (and key) if it cannot be read or is not in the ROS format.
+    """
+    path = Path(path)
+    tree = load_yaml(path)
     if tree is None:
         return {}
     if not isinstance(tree, dict):

@@ -44,7 +44,23 @@ SAMPLE = Topic("/hyd/sample", "sensor_msgs/msg/JointState", SENSOR_QOS,
                "simulator or I/O bridge")
 PUMP_VOLTAGE = Topic("/hyd/actuator/pump_voltage", "sensor_msgs/msg/JointState", COMMAND_QOS,
                      "name/position: u_pump [V], +-10 V; header.stamp = stamp of the sample it answers",
-                     "controller (later: the selector)")
+                     "the mode selector (without one: the controller, remapped)")
+CONTROL_COMMAND = Topic("/hyd/control/pump_voltage", "sensor_msgs/msg/JointState", COMMAND_QOS,
+                        "name/position: u_pump [V]; header.stamp = stamp of the sample it answers",
+                        "automatic controller")
+REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
+"""The reference runs ahead of the samples; a controller that stalls for a moment must still find
+the points for the samples it has yet to answer, so its queue holds 0.2 s of them."""
+
+REFERENCE = Topic("/hyd/reference", "sensor_msgs/msg/JointState", REFERENCE_QOS,
+                  "name/position: x_d [m], v_d [m/s], a_d [m/s^2], j_d [m/s^3] (analytic); "
+                  "header.stamp = the sampling instant it applies to (sent lead_periods ahead)",
+                  "reference node")
+REFERENCE_STATUS = Topic("/hyd/reference/status", "std_msgs/msg/String", LATCHED_QOS,
+                         "data: '<trajectory>:<idle|running|done|stopped>:<start stamp ns>'",
+                         "reference node")
 VALVES = Topic("/hyd/actuator/valves", "std_msgs/msg/UInt8MultiArray", LATCHED_QOS,
                "data: V0..V6 (0/1), V0 first (seed 000 Table 6)", "mode selector / set-up")
 LOAD_PRESSURE = Topic("/hyd/actuator/load_pressure", "sensor_msgs/msg/FluidPressure", LATCHED_QOS,
@@ -58,11 +74,19 @@ CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", SENSOR_QOS,
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", COMMAND_QOS,
                     "status[]: one entry per node, 1 Hz", "every node")
 
-TOPICS: tuple[Topic, ...] = (SAMPLE, PUMP_VOLTAGE, VALVES, LOAD_PRESSURE, GROUND_TRUTH, CLOCK,
-                             DIAGNOSTICS)
+TOPICS: tuple[Topic, ...] = (SAMPLE, PUMP_VOLTAGE, CONTROL_COMMAND, REFERENCE, REFERENCE_STATUS,
+                             VALVES, LOAD_PRESSURE, GROUND_TRUTH, CLOCK, DIAGNOSTICS)
 
 SIM_RESET_SERVICE = "/hyd/sim/reset"
 """std_srvs/srv/Trigger: restore the simulator's initial state (time restarts at 0)."""
+
+REFERENCE_START_SERVICE = "/hyd/reference/start"
+"""std_srvs/srv/Trigger: start the selected trajectory at the next sample."""
+REFERENCE_STOP_SERVICE = "/hyd/reference/stop"
+"""std_srvs/srv/Trigger: stop the trajectory and hold the present reference position."""
+
+REFERENCE_CHANNELS = ("x_d", "v_d", "a_d", "j_d")
+"""Channels of a reference message, SI: m, m/s, m/s^2, m/s^3."""
 
 PUMP_CHANNEL = "u_pump"
 """Name of the single channel of a pump voltage command."""

@@ -12,7 +12,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import UInt8MultiArray
 
-from .contract import PUMP_CHANNEL
+from .contract import PUMP_CHANNEL, REFERENCE_CHANNELS
 from .sample import GROUND_TRUTH_CHANNELS, MeasuredSample, SampleError, sample_from_channels
 from .valve_modes import Pattern, ValveModeError, validate_pattern
 
@@ -69,6 +69,27 @@ def pump_voltage_from_msg(msg: JointState) -> tuple[int, float]:
     if not math.isfinite(u):
         raise MessageError(f"pump command is not finite ({u})")
     return ns_from_time(msg.header.stamp), u
+
+
+# ----------------------------------------------------------------------------- reference
+def reference_msg(point: Sequence[float], stamp_ns: int) -> JointState:
+    """Reference (x_d, v_d, a_d, j_d) applying at `stamp_ns`."""
+    msg = JointState()
+    msg.header.stamp = time_from_ns(stamp_ns)
+    msg.name = list(REFERENCE_CHANNELS)
+    msg.position = [float(v) for v in point]
+    return msg
+
+
+def reference_from_msg(msg: JointState) -> tuple[int, tuple[float, float, float, float]]:
+    """(stamp [ns], (x_d, v_d, a_d, j_d)); MessageError for a wrong layout or non-finite values."""
+    if list(msg.name) != list(REFERENCE_CHANNELS) or len(msg.position) != len(REFERENCE_CHANNELS):
+        raise MessageError(f"reference must carry channels {list(REFERENCE_CHANNELS)} "
+                           f"(got {list(msg.name)})")
+    vals = tuple(float(v) for v in msg.position)
+    if not all(math.isfinite(v) for v in vals):
+        raise MessageError(f"reference has a non-finite value {vals}")
+    return ns_from_time(msg.header.stamp), vals  # type: ignore[return-value]
 
 
 # ----------------------------------------------------------------------------- valves

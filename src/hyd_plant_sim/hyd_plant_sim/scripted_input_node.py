@@ -42,8 +42,10 @@ PARAM_DEFS = (
 
 
 class ScriptedInputNode(Node):
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **node_options) -> None:
+        # node_options (e.g. cli_args, parameter_overrides) let the composed runner configure
+        # this node apart from others in the same process
+        super().__init__(NODE_NAME, **node_options)
         self.params = ParameterBinder(self, (*valve_mode_param_defs(), *PARAM_DEFS), CONFIG_FILES,
                                       validate=_validate)
         v = self.params.values

@@ -10,6 +10,7 @@ in real time. No rclpy import.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Optional
@@ -94,6 +95,13 @@ class RigSimulator:
     def stamp_ns(self) -> int:
         """Stamp of the current sample: origin + plant time [ns]."""
         return self.origin_ns + self.step_count * self.period_ns
+
+    def restamp(self, origin_ns: int) -> MeasuredSample:
+        """Move the stamp origin so that the current sample is stamped `origin_ns` + plant time,
+        without touching the plant or the commands; the re-stamped current sample."""
+        self.origin_ns = int(origin_ns) - self.time_ns
+        self.last_sample = dataclasses.replace(self.last_sample, stamp_ns=self.stamp_ns)
+        return self.last_sample
 
     def slip(self, periods: int) -> None:
         """Move the stamp origin on by `periods` without advancing the plant (a real-time simulator

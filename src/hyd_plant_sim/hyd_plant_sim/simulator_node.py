@@ -100,8 +100,10 @@ def initial_conditions(values: Mapping[str, Any]) -> InitialConditions:
 class SimulatorNode(Node):
     """Thin ROS shell around RigSimulator (see module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **node_options) -> None:
+        # node_options (e.g. cli_args, parameter_overrides) let the composed runner configure
+        # this node apart from others in the same process
+        super().__init__(NODE_NAME, **node_options)
         defs = (*model_param_defs(), *valve_mode_param_defs(), *SIM_PARAM_DEFS)
         self.params = ParameterBinder(self, defs, CONFIG_FILES, validate=self._validate,
                                       on_change=self._on_change)
@@ -142,9 +144,10 @@ class SimulatorNode(Node):
         if self.lockstep_mode:
             self.create_timer(v["lockstep_resend_s"] / 2.0, self._resend_if_unanswered)
         else:
-            self._step_timer = self.create_timer(1.0 / rate, self._tick)
+            self.create_timer(1.0 / rate, self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
-        self._publish(self.sim.last_sample)
+        if self.lockstep_mode:
+            self._publish(self.sim.last_sample)  # starts the loop; in real time the first tick sends it
         self.get_logger().info(
             f"simulated rig up: {rate:g} Hz, {'lockstep' if self.lockstep_mode else 'real time'}, "
             f"x0 = {self.sim.initial.x * 1e3:.1f} mm, p_L = {self.sim.initial.p_l / PA_PER_BAR:.1f} bar, "
@@ -228,14 +231,13 @@ class SimulatorNode(Node):
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
         if self._rephase:
-            # Put the sampling instants just before the timer's schedule (taken from the timer
-            # itself, not from this callback's possibly late start; rcl timers never fire early),
-            # so a sample leaves right after its stamp instead of at an arbitrary phase.
-            until_next = self._step_timer.time_until_next_call()
-            if until_next is not None:
-                scheduled = now + until_next - self.period_ns
-                self.sim.origin_ns = scheduled - self.period_ns // 20 - self.sim.time_ns
+            # First tick after start or reset: put the sampling instants a quarter period before
+            # the ticks (the tick's own time; Timer.time_until_next_call() does not follow the
+            # schedule under the EventsExecutor) and send the current sample with that stamp --
+            # so consumers see one clock, not a reset stamp and then a second change of phase.
+            self._publish(self.sim.restamp(now - self.period_ns // 4))
             self._rephase = False
+            return
         # Keep the plant locked to the wall clock: step every period that is due (a late timer
         # callback catches up), up to MAX_CATCH_UP; beyond that, slip and let the gap show.
         due = (now - self.sim.stamp_ns) // self.period_ns
@@ -254,6 +256,8 @@ class SimulatorNode(Node):
             self._publish(self.sim.last_sample)
 
     def _publish(self, sample) -> None:
+        if not self.context.ok():
+            return  # shutting down (a signal): publishers are going away
         stamp = messages.time_from_ns(sample.stamp_ns)
         if self.pub_clock is not None:
             self.pub_clock.publish(Clock(clock=stamp))
@@ -264,9 +268,11 @@ class SimulatorNode(Node):
         self._diag_steps += 1
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        sample = self.sim.reset(origin_ns=self._origin())
-        self._rephase = not self.lockstep_mode
-        self._publish(sample)
+        self.sim.reset(origin_ns=self._origin())
+        if self.lockstep_mode:
+            self._publish(self.sim.last_sample)  # restarts the loop
+        else:
+            self._rephase = True  # the next tick sends the reset state on the timer's phase
         response.success = True
         response.message = (f"reset to x = {self.sim.initial.x:.4f} m, p_L = "
                             f"{self.sim.initial.p_l / PA_PER_BAR:.2f} bar, {self.sim.describe_mode()}")

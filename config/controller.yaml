@@ -1,0 +1,38 @@
+# Backstepping position controller (hyd_backstepping controller). The model terms f1, f2, g come
+# from rig_model.yaml (model.*). Gains are live: `ros2 param set /backstepping_controller gains.k1 30.0`.
+# How these defaults were found, and their margins: README "Controller tuning".
+backstepping_controller:
+  ros__parameters:
+    gains:
+      k1: 40.0        # 1/s, position error (x2d = x1d' - k1 e1); stable up to ~2x at kf = 150
+      k2: 1.0e4       # 1/s, velocity error; of the order of Dv/m = 1.02e4 (rig.md §7)
+      k3: 80.0        # 1/s, force error; Table 14's 1e-5 is too small with a held 1 ms output
+      k4: 10.0        # 1/s, swashplate error (Table 14)
+      k5: 100.0       # 1/s, swashplate rate error (Table 14)
+      # Lyapunov weights: only the ratios beta_i = rho_i / rho_(i+1) enter the law (Table 14:
+      # beta1..beta4 = 100, 10, 1e-15, 10)
+      rho1: 1.0e-11
+      rho2: 1.0e-13
+      rho3: 1.0e-14
+      rho4: 10.0
+      rho5: 1.0
+      # eq. (51) low-pass constants of the numerical derivatives x3d', x4d', x5d' [1/s]: a = k T;
+      # the loop needs kf of at least ~2 k1 and ~k3; larger passes more pressure noise to u
+      kf3: 150.0
+      kf4: 150.0
+      kf5: 150.0
+    gain_ramp_s: 0.2          # s, a gain change ramps in over this time (no jump in u)
+    rate_hz: 1000.0           # Hz, control rate = sample rate (read-only)
+    stale_after_s: 0.1        # s, a sample older than this, or none for this long: 0 V + fault
+    reference_timeout_s: 0.005    # s, a sample waits this long for its reference
+    reference_max_age_s: 0.05     # s, then the nearest reference may be carried this far by its derivatives
+                                  # (3rd-order Taylor: < 0.2 um over 50 ms on the test set)
+    observer:
+      velocity_source: force  # force: v from the measured force balance, corrected by the encoder;
+                              # derivative: eq. (50)-(51) on the encoder (the manual's way; ~1 mm errors)
+      bandwidth: 20.0         # rad/s, position-correction pole of the motion observer
+      bias_bandwidth: 20.0    # rad/s, velocity-bias pole (absorbs Dv / fc model error; 0 = none)
+      derivative_k: 200.0     # 1/s, eq. (51) constant for the derivative velocity source
+      alpha_noise: 5.0e-6     # m, z_act noise assumed by the pump observer
+      input_noise: 0.2        # V, pump input uncertainty assumed by the pump observer
+      p_b_source: measured    # measured (falls back to the model without a p_B sensor) | model

@@ -1,0 +1,81 @@
+"""Composed mode: several hyd-rig nodes in one process and one executor.
+
+    ros2 run hyd_backstepping composed [--lockstep] [--nodes simulator reference controller]
+
+rclpy pays per message and per process: on a 2-core machine a graph of 1 kHz nodes, one process
+each, is CPU-bound (README, Benchmarks). Composed, the nodes are the same classes with the same
+parameters, topics and services as when run alone -- only the process is shared, so the graph's
+contract does not change. `--lockstep` runs the simulator in lockstep and the other nodes on its
+/clock. The controller's output goes to the actuator topic unless `--selector-in-path` says a
+selector will forward it. Stops cleanly on SIGINT and SIGTERM.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Callable, Optional, Sequence
+
+import rclpy
+from rclpy.parameter import Parameter
+
+from hyd_msgs_util import contract
+from hyd_msgs_util.config_files import ConfigError
+from hyd_msgs_util.node_main import (EXIT_CONFIG, EXIT_OK, init_with_signal_stop, make_executor,
+                                    spin_until_shutdown)
+from hyd_msgs_util.rig_errors import StartupError
+
+NODES = ("simulator", "reference", "controller")
+
+
+def _factories(lockstep: bool, selector_in_path: bool) -> dict[str, Callable[[], rclpy.node.Node]]:
+    from hyd_plant_sim.simulator_node import SimulatorNode
+
+    from .controller_node import ControllerNode
+    from .reference_node import ReferenceNode
+    sim_time = [Parameter("use_sim_time", value=lockstep)]
+    remap = [] if selector_in_path else [
+        "--ros-args", "-r", f"{contract.CONTROL_COMMAND.name}:={contract.PUMP_VOLTAGE.name}"]
+    return {
+        "simulator": lambda: SimulatorNode(parameter_overrides=[Parameter("lockstep", value=lockstep)]),
+        "reference": lambda: ReferenceNode(parameter_overrides=sim_time),
+        "controller": lambda: ControllerNode(parameter_overrides=sim_time, cli_args=remap),
+    }
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    own = argv[:len(argv) - len(ros_args)]
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--lockstep", action="store_true")
+    parser.add_argument("--nodes", nargs="+", choices=NODES, default=list(NODES))
+    parser.add_argument("--selector-in-path", action="store_true",
+                        help="leave the controller's output on /hyd/control/pump_voltage")
+    opts = parser.parse_args(own)
+    init_with_signal_stop(["composed", *ros_args])
+    nodes = []
+    code = EXIT_OK
+    try:
+        factories = _factories(opts.lockstep, opts.selector_in_path)
+        executor = make_executor()
+        for name in opts.nodes:
+            node = factories[name]()
+            nodes.append(node)
+            executor.add_node(node)
+        print(f"composed: {', '.join(opts.nodes)} in one process "
+              f"({'lockstep' if opts.lockstep else 'real time'})", flush=True)
+        spin_until_shutdown(executor)
+    except (ConfigError, StartupError) as exc:
+        print(f"composed: configuration error: {exc}", file=sys.stderr, flush=True)
+        code = EXIT_CONFIG
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        for node in reversed(nodes):
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,282 @@
+"""ROS node `backstepping_controller`: the rig's position controller.
+
+    ros2 run hyd_backstepping controller [--ros-args -p use_sim_time:=true]
+
+For every measured sample it waits for the reference of the same stamp (the reference node sends
+it one period ahead), runs the backstepping law and publishes the pump voltage on
+/hyd/control/pump_voltage, stamped with the sample's stamp. Safe states:
+- a sample older than `stale_after_s` (by this node's clock), or no sample for that long, gives
+  0 V and a fault on /diagnostics;
+- no reference for a sample within `reference_timeout_s`: the newest reference is carried forward
+  by its derivatives if it is at most `reference_max_age_s` old, else 0 V and a fault;
+- a non-finite state or output gives 0 V and a fault (the control core guards this).
+A stamp earlier than the last one (simulator reset) restarts the observers.
+Gains `gains.*` (k1..k5, rho1..rho5, kf3..kf5) are live parameters: a change ramps in over
+`gain_ramp_s`, so the output does not jump. Diagnostics (1 Hz) carry the tracking error
+x_c - x_d (running max and RMS since the last trajectory start) and the fault state.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Mapping
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util.node_main import run_node
+from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
+from hyd_plant_sim.model_params import model_param_defs
+from hyd_plant_sim.rig_params import from_mapping
+
+from .backstepping import (GAIN_NAMES, BacksteppingController, ObserverSettings,
+                           gains_from_mapping)
+from .estimators import VELOCITY_SOURCES
+from .reference_generator import DONE, RUNNING, Status
+from .tracking import ReferenceBuffer, TrackingStats
+
+NODE_NAME = "backstepping_controller"
+REFERENCE_WAIT_WALL_S = 1.0
+"""A sample waits at most this long (wall time) for its reference, also in lockstep."""
+CONFIG_FILES = ("rig_model.yaml", "controller.yaml")
+
+_GAIN_DOC = {
+    "k1": ("position error gain", "1/s", 1e-3, 1e4), "k2": ("velocity error gain", "1/s", 1e-3, 1e6),
+    "k3": ("force error gain", "1/s", 1e-9, 1e5), "k4": ("swashplate error gain", "1/s", 1e-3, 1e5),
+    "k5": ("swashplate rate error gain", "1/s", 1e-3, 1e5),
+    "kf3": ("eq. (51) low-pass constant of x3d' (larger filters less)", "1/s", 1.0, 1000.0),
+    "kf4": ("eq. (51) low-pass constant of x4d'", "1/s", 1.0, 1000.0),
+    "kf5": ("eq. (51) low-pass constant of x5d'", "1/s", 1.0, 1000.0),
+}
+GAIN_DEFS = tuple(
+    ParamDef(f"gains.{n}", *_GAIN_DOC[n]) if n in _GAIN_DOC else
+    ParamDef(f"gains.{n}", f"Lyapunov weight {n} (only the ratios rho_i/rho_i+1 matter)", "",
+             1e-30, 1e30)
+    for n in GAIN_NAMES)
+
+PARAM_DEFS = (
+    *GAIN_DEFS,
+    ParamDef("gain_ramp_s", "gain changes ramp in over this time", "s", 0.0, 10.0),
+    ParamDef("rate_hz", "control rate (= sample rate)", "Hz", 10.0, 10000.0, read_only=True),
+    ParamDef("stale_after_s", "a sample older than this, or none for this long: 0 V and a fault",
+             "s", 1e-3, 10.0),
+    ParamDef("reference_timeout_s", "how long a sample waits for its reference", "s", 1e-4, 1.0),
+    ParamDef("reference_max_age_s", "carry the last reference forward at most this far", "s",
+             0.0, 0.1),
+    ParamDef("observer.velocity_source", "velocity estimate", read_only=True, kind=str,
+             choices=VELOCITY_SOURCES),
+    ParamDef("observer.bandwidth", "motion observer position pole", "rad/s", 0.1, 500.0, read_only=True),
+    ParamDef("observer.bias_bandwidth", "motion observer velocity-bias pole (0: none)", "rad/s",
+             0.0, 500.0, read_only=True),
+    ParamDef("observer.derivative_k", "eq. (51) constant of the 'derivative' velocity source", "1/s",
+             1.0, 1000.0, read_only=True),
+    ParamDef("observer.alpha_noise", "z_act noise the pump observer assumes", "m", 1e-9, 1e-3,
+             read_only=True),
+    ParamDef("observer.input_noise", "pump input uncertainty the pump observer assumes", "V",
+             1e-4, 10.0, read_only=True),
+    ParamDef("observer.p_b_source", "p_B from the sensor or from the eq. (9) model", read_only=True,
+             kind=str, choices=("measured", "model")),
+)
+
+
+class ControllerNode(Node):
+    def __init__(self, **node_options) -> None:
+        # node_options (e.g. cli_args, parameter_overrides) let the composed runner configure
+        # this node apart from others in the same process
+        super().__init__(NODE_NAME, **node_options)
+        self.params = ParameterBinder(self, (*model_param_defs(), *PARAM_DEFS), CONFIG_FILES,
+                                      validate=_validate, on_change=self._on_change)
+        v = self.params.values
+        self.prm = from_mapping(v)
+        self.period_ns = int(round(1e9 / v["rate_hz"]))
+        obs = ObserverSettings(
+            velocity_source=v["observer.velocity_source"], bandwidth=v["observer.bandwidth"],
+            bias_bandwidth=v["observer.bias_bandwidth"], derivative_k=v["observer.derivative_k"],
+            alpha_noise=v["observer.alpha_noise"], input_noise=v["observer.input_noise"],
+            p_b_source=v["observer.p_b_source"])
+        self.ctrl = BacksteppingController(self.prm, gains_from_mapping(v), self.period_ns * 1e-9, obs)
+        self.refs = ReferenceBuffer()
+        self.stats = TrackingStats()
+        self.pub_u = self.create_publisher(JointState, contract.CONTROL_COMMAND.name,
+                                           contract.CONTROL_COMMAND.qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
+                                              contract.DIAGNOSTICS.qos)
+        self.create_subscription(JointState, contract.SAMPLE.name, self._on_sample, contract.SAMPLE.qos)
+        self.create_subscription(JointState, contract.REFERENCE.name, self._on_reference,
+                                 contract.REFERENCE.qos)
+        self.create_subscription(String, contract.REFERENCE_STATUS.name, self._on_status,
+                                 contract.REFERENCE_STATUS.qos)
+        # watchdogs run on the steady clock: they must fire even if the (simulated) clock stops
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.002, self._watchdog, clock=steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self._pending = None            # (sample, wall time it arrived) waiting for its reference
+        self._last_stamp: int | None = None
+        self._fault = "no sample yet"
+        self._fault_count = 0
+        self._extrapolated = 0
+        self._saturated = 0
+        self._bad_inputs = 0
+        self._commands = 0
+        self._trajectory = ""
+        self._run: tuple[str, int] = ("", -1)
+        self.get_logger().info(f"backstepping controller up: {v['rate_hz']:g} Hz, velocity from "
+                               f"{obs.velocity_source}, k1={v['gains.k1']:g} k2={v['gains.k2']:g} "
+                               f"k3={v['gains.k3']:g}")
+
+    # ------------------------------------------------------------------ parameters
+    def _on_change(self, changed: dict[str, Any]) -> None:
+        if any(k.startswith("gains.") for k in changed):
+            self.ctrl.set_gains(gains_from_mapping(self.params.values), self.params["gain_ramp_s"])
+
+    # ------------------------------------------------------------------ inputs
+    def _on_reference(self, msg: JointState) -> None:
+        try:
+            stamp, point = messages.reference_from_msg(msg)
+        except messages.MessageError as exc:
+            self._bad_inputs += 1
+            self.get_logger().warning(f"ignoring reference: {exc}", throttle_duration_sec=1.0)
+            return
+        self.refs.add(stamp, point)
+        if self._pending is not None and self._pending[0].stamp_ns == stamp:
+            sample, _ = self._pending
+            self._pending = None
+            self._control(sample, point)
+
+    def _on_status(self, msg: String) -> None:
+        try:
+            st = Status.parse(msg.data)
+        except ValueError:
+            return
+        if st.state == RUNNING and (st.trajectory, st.start_ns) != self._run:
+            self._run = (st.trajectory, st.start_ns)
+            self.stats.reset()  # the statistics cover one trajectory run (and the hold after it)
+        self._trajectory = st.trajectory if st.state in (RUNNING, DONE) else ""
+
+    def _on_sample(self, msg: JointState) -> None:
+        try:
+            s = messages.sample_from_msg(msg)
+        except messages.MessageError as exc:
+            self._bad_inputs += 1
+            self.get_logger().warning(f"ignoring sample: {exc}", throttle_duration_sec=1.0)
+            return
+        if self._last_stamp is not None:
+            if s.stamp_ns == self._last_stamp:
+                return  # a re-sent sample already answered
+            if s.stamp_ns < self._last_stamp or (s.stamp_ns - self._last_stamp) % self.period_ns:
+                # the rig's clock restarted or changed phase (a simulator reset): the references
+                # held for the old clock are worthless, the observers start again
+                self.get_logger().info("sample clock restarted (simulator reset): observers restart")
+                self.ctrl.reset()
+                self.refs.clear()
+                self._pending = None
+        self._last_stamp = s.stamp_ns
+        age = self.get_clock().now().nanoseconds - s.stamp_ns
+        if age > self.params["stale_after_s"] * 1e9:
+            self._safe(s.stamp_ns, f"stale sample ({age * 1e-6:.1f} ms old)")
+            return
+        if self._pending is not None:
+            self._resolve_pending()  # never drop a sample unanswered
+        point = self.refs.exact(s.stamp_ns)
+        if point is None and self.refs.newest() is not None and self.refs.newest() > s.stamp_ns:
+            # points for later stamps are here, the one for this stamp is not: it will not come
+            point = self._nearest(s)
+            if point is None:
+                return
+        if point is None:
+            self._pending = (s, time.monotonic())  # the reference node is behind: wait a little
+            return
+        self._control(s, point)
+
+    def _nearest(self, s):
+        """The nearest reference carried to the sample's stamp, or None after a 0 V answer."""
+        point = self.refs.extrapolated(s.stamp_ns, int(self.params["reference_max_age_s"] * 1e9))
+        if point is None:
+            self._safe(s.stamp_ns, "no reference for the sample")
+        else:
+            self._extrapolated += 1
+        return point
+
+    def _resolve_pending(self) -> None:
+        s, _ = self._pending
+        self._pending = None
+        point = self._nearest(s)
+        if point is not None:
+            self._control(s, point)
+
+    def _watchdog(self) -> None:
+        # Ages are judged on this node's clock: the wall clock in real time, the simulated clock
+        # under use_sim_time -- in lockstep no rig time passes while the graph waits, so nothing
+        # goes stale then. Only a reference that stays away for REFERENCE_WAIT_WALL_S of wall
+        # time (its node is gone) ends the wait there.
+        now = self.get_clock().now().nanoseconds
+        if self._pending is not None:
+            s, wall = self._pending
+            if (now - s.stamp_ns > self.params["reference_timeout_s"] * 1e9
+                    or time.monotonic() - wall > REFERENCE_WAIT_WALL_S):
+                self._resolve_pending()
+        if (self._last_stamp is not None and not self._fault.startswith("no sample")
+                and now - self._last_stamp > self.params["stale_after_s"] * 1e9):
+            # samples stopped: 0 V, stamped with the last answered sample, so that it can never
+            # count as the answer to a new one
+            self._safe(self._last_stamp, f"no sample for {(now - self._last_stamp) * 1e-6:.0f} ms")
+            self._fault = "no sample since " + self._fault
+
+    # ------------------------------------------------------------------ output
+    def _control(self, s, point) -> None:
+        out = self.ctrl.update(s, point)
+        if out.fault:
+            self._safe(s.stamp_ns, out.fault)
+            return
+        self._fault = ""
+        self._saturated += out.saturated
+        self.stats.add(s.x - point[0], out.u)
+        self._send(out.u, s.stamp_ns)
+
+    def _safe(self, stamp_ns: int, reason: str) -> None:
+        if reason != self._fault:
+            self.get_logger().error(f"fault: {reason}: 0 V", throttle_duration_sec=1.0)
+        self._fault = reason
+        self._fault_count += 1
+        self.ctrl.u = 0.0
+        self._send(0.0, stamp_ns)
+
+    def _send(self, u: float, stamp_ns: int) -> None:
+        self._commands += 1
+        self.pub_u.publish(messages.pump_voltage_msg(u, stamp_ns))
+
+    def _publish_diagnostics(self) -> None:
+        level = diagnostics.ERROR if self._fault else diagnostics.OK
+        message = f"fault: {self._fault}" if self._fault else (
+            f"tracking {self._trajectory or '(hold)'}: max |e| {self.stats.max_abs * 1e6:.1f} um")
+        values = {
+            "trajectory": self._trajectory, "fault": self._fault, "faults": self._fault_count,
+            "error_max_m": self.stats.max_abs, "error_rms_m": self.stats.rms,
+            "error_samples": self.stats.n, "u_max_v": self.stats.max_u,
+            "saturated_samples": self._saturated, "references_extrapolated": self._extrapolated,
+            "commands": self._commands, "bad_inputs": self._bad_inputs,
+            **{f"gain_{n}": getattr(self.ctrl.gains, n) for n in ("k1", "k2", "k3", "k4", "k5")},
+        }
+        self.pub_diag.publish(diagnostics.array(
+            self.get_clock().now().to_msg(),
+            diagnostics.status(f"{NODE_NAME}: position control", level, message, values)))
+
+
+def _validate(v: Mapping[str, Any]) -> str:
+    period = 1.0 / v["rate_hz"]
+    for n in ("kf3", "kf4", "kf5"):
+        if v[f"gains.{n}"] * period > 1.0:
+            return (f"gains.{n} = {v[f'gains.{n}']:g} 1/s exceeds 1/T = {1 / period:g} 1/s: "
+                    f"eq. (51) needs a = k T <= 1")
+    return ""
+
+
+def main(args=None) -> int:
+    return run_node(ControllerNode, args, name=NODE_NAME)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,261 @@
+"""Running trajectories on the graph from outside, as an operator at the rig would.
+
+`RigSession` owns a ROS node of its own. For each trajectory it puts the simulated rig at rest at
+the trajectory's start (simulator parameters + reset), selects the trajectory on the reference
+node, starts it, and records the true position by stamp until the reference reports the run done.
+The figures are the acceptance's: max and RMS of the true (unquantised) position minus the
+reference over the whole run -- the reference evaluated from the same trajectory definition the
+reference node uses, at the same stamps -- and max |u| as the controller reports it in its
+diagnostics. It subscribes to one 1 kHz topic only, so that watching costs the real-time graph
+little CPU. Used by the main job and by the closed-loop tests.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import String, UInt8MultiArray
+from std_srvs.srv import Trigger
+
+from diagnostic_msgs.msg import DiagnosticArray
+
+from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util.node_main import make_executor
+
+from .reference_generator import DONE, RUNNING, Status
+from .trajectories import Trajectory
+
+SIM_NODE = "plant_sim"
+REFERENCE_NODE = "reference"
+CONTROLLER_NODE = "backstepping_controller"
+
+
+class SessionError(RuntimeError):
+    """The graph did not do what was asked (the text says what and where)."""
+
+
+@dataclass
+class TrajectoryResult:
+    name: str
+    t: np.ndarray          # s from the start
+    x_ref: np.ndarray      # m
+    x_true: np.ndarray     # m
+    max_u: float           # V, from the controller's diagnostics
+    wall_s: float
+    faults: int = 0        # controller faults during the run
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.x_true - self.x_ref
+
+    @property
+    def max_error(self) -> float:
+        return float(np.abs(self.error).max())
+
+    @property
+    def rms_error(self) -> float:
+        return float(np.sqrt(np.mean(self.error ** 2)))
+
+    def line(self) -> str:
+        return (f"{self.name:<16} max |e| {self.max_error * 1e6:7.1f} um   RMS {self.rms_error * 1e6:6.1f} um"
+                f"   max |u| {self.max_u:5.2f} V   ({self.t[-1]:.1f} s rig time, {len(self.t)} samples, "
+                f"{self.wall_s:.1f} s wall, {self.faults} controller faults)")
+
+
+@dataclass
+class _Recorder:
+    truth: dict[int, float] = field(default_factory=dict)
+    newest: int = -1  # newest truth stamp seen [ns]
+    status: Optional[Status] = None
+    recording: bool = False
+    controller: dict[str, str] = field(default_factory=dict)  # latest diagnostics values
+    controller_stamp: int = -1
+
+
+class RigSession:
+    """Operator-side access to a running graph (simulator, reference, controller)."""
+
+    def __init__(self, name: str = "rig_session"):
+        self.node = Node(name)
+        self.executor = make_executor()
+        self.executor.add_node(self.node)
+        self.rec = _Recorder()
+        n = self.node
+        # The contract's reliability, but a deep queue: an evaluator must see every sample even
+        # when it falls behind for a moment (the rig's own nodes want only the newest).
+        deep_be = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        n.create_subscription(JointState, contract.GROUND_TRUTH.name, self._on_truth, deep_be)
+        n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, self._on_diag,
+                              contract.DIAGNOSTICS.qos)
+        n.create_subscription(String, contract.REFERENCE_STATUS.name, self._on_status,
+                              contract.REFERENCE_STATUS.qos)
+        self.pub_valves = n.create_publisher(UInt8MultiArray, contract.VALVES.name, contract.VALVES.qos)
+        self.pub_load = n.create_publisher(FluidPressure, contract.LOAD_PRESSURE.name,
+                                           contract.LOAD_PRESSURE.qos)
+        self._sim_params = AsyncParameterClient(n, SIM_NODE)
+        self._ref_params = AsyncParameterClient(n, REFERENCE_NODE)
+        self._reset = n.create_client(Trigger, contract.SIM_RESET_SERVICE)
+        self._start = n.create_client(Trigger, contract.REFERENCE_START_SERVICE)
+
+    # ------------------------------------------------------------------ plumbing
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+    def spin_until(self, cond, timeout: float, what: str) -> None:
+        end = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > end:
+                raise SessionError(f"timed out after {timeout:g} s waiting for {what}")
+            for _ in range(50 if self.rec.recording else 1):  # drain a burst, then check again
+                self.executor.spin_once(timeout_sec=0.01)
+
+    def _wait(self, future, timeout: float, what: str):
+        self.spin_until(future.done, timeout, what)
+        return future.result()
+
+    def _set(self, client: AsyncParameterClient, node: str, values: dict, timeout: float) -> None:
+        self.spin_until(client.services_are_ready, timeout, f"parameter services of {node}")
+        res = self._wait(client.set_parameters([Parameter(k, value=v) for k, v in values.items()]),
+                         timeout, f"set_parameters on {node}")
+        for (k, _), r in zip(values.items(), res.results):
+            if not r.successful:
+                raise SessionError(f"{node} refused {k}: {r.reason}")
+
+    def _call(self, client, name: str, timeout: float) -> Trigger.Response:
+        self.spin_until(client.service_is_ready, timeout, f"service {name}")
+        return self._wait(client.call_async(Trigger.Request()), timeout, f"reply of {name}")
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_truth(self, msg: JointState) -> None:
+        if self.rec.recording:
+            stamp = messages.ns_from_time(msg.header.stamp)
+            self.rec.truth[stamp] = msg.position[0]
+            if stamp > self.rec.newest:
+                self.rec.newest = stamp
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:  # taken also when not recording: wait_for_graph looks for it
+            if st.name.startswith(CONTROLLER_NODE):
+                self.rec.controller = diagnostics.values_of(st)
+                self.rec.controller_stamp = messages.ns_from_time(msg.header.stamp)
+
+    def _on_status(self, msg: String) -> None:
+        try:
+            self.rec.status = Status.parse(msg.data)
+        except ValueError:
+            pass
+
+    # ------------------------------------------------------------------ operations
+    def wait_for_graph(self, timeout: float = 60.0) -> None:
+        """Until the simulator, the reference node and the controller all answer (parameter
+        services up, and a first controller report): a run must not start before its controller."""
+        for client, node in ((self._sim_params, SIM_NODE), (self._ref_params, REFERENCE_NODE),
+                             (AsyncParameterClient(self.node, CONTROLLER_NODE), CONTROLLER_NODE)):
+            self.spin_until(client.services_are_ready, timeout, f"{node} to come up")
+        self.spin_until(lambda: bool(self.rec.controller), timeout, "a controller report")
+
+    def set_up_rig(self, pattern, load_pressure: float) -> None:
+        """Valves and load as the simulator should have them (latched, and after every reset)."""
+        self.pub_valves.publish(messages.valves_msg(pattern))
+        self.pub_load.publish(messages.load_pressure_msg(load_pressure))
+        self._pattern, self._load = list(pattern), load_pressure
+
+    def run_trajectory(self, traj: Trajectory, timeout: float = 600.0,
+                       gain_change: Optional[tuple[float, dict]] = None) -> TrajectoryResult:
+        """Reset the rig to rest at the trajectory's start, run it, return its figures.
+
+        `gain_change` = (t [s], {param: value}) sets controller parameters mid-run."""
+        name = traj.name
+        wall0 = time.monotonic()
+        self._set(self._sim_params, SIM_NODE, {"initial.x": float(traj.start),
+                                              "initial.p_l": float(self._load),
+                                              "initial.pattern": self._pattern}, 30.0)
+        self._set(self._ref_params, REFERENCE_NODE, {"trajectory": name}, 30.0)
+        reply = self._call(self._reset, contract.SIM_RESET_SERVICE, 30.0)
+        if not reply.success:
+            raise SessionError(f"simulator reset failed: {reply.message}")
+        self.rec = _Recorder(status=self.rec.status, controller=self.rec.controller,
+                             controller_stamp=self.rec.controller_stamp)
+        # the reference node must see the reset rig before it accepts the start
+        deadline = time.monotonic() + 30.0
+        while True:
+            reply = self._call(self._start, contract.REFERENCE_START_SERVICE, 30.0)
+            if reply.success:
+                break
+            if time.monotonic() > deadline:
+                raise SessionError(f"reference refused to start {name}: {reply.message}")
+            self._pause(0.05)
+        self.rec.recording = True
+        self.spin_until(lambda: self.rec.status is not None and self.rec.status.trajectory == name
+                        and self.rec.status.state in (RUNNING, DONE), 30.0, f"{name} to start")
+        start_ns = self.rec.status.start_ns
+        end_ns = start_ns + int(round(traj.duration * 1e9))
+        pending = gain_change
+        faults0: Optional[int] = None
+
+        def finished() -> bool:
+            nonlocal pending, faults0
+            newest = self.rec.newest
+            if faults0 is None and self.rec.controller:
+                faults0 = int(self.rec.controller.get("faults", "0"))
+            if pending is not None and newest >= start_ns + pending[0] * 1e9:
+                self._set(AsyncParameterClient(self.node, CONTROLLER_NODE), CONTROLLER_NODE,
+                          pending[1], 30.0)
+                pending = None
+            st = self.rec.status
+            # done, every sample of the run seen, and a controller report from after its end
+            return (st is not None and st.state == DONE and st.start_ns == start_ns
+                    and newest >= end_ns and self.rec.controller_stamp >= end_ns)
+        self.spin_until(finished, timeout, f"{name} to finish")
+        self.rec.recording = False
+        stamps = sorted(s for s in self.rec.truth if start_ns <= s <= end_ns)
+        if not stamps:
+            raise SessionError(f"no samples of {name} were recorded")
+        t = (np.array(stamps) - start_ns) * 1e-9
+        x_true = np.array([self.rec.truth[s] for s in stamps])
+        x_ref = np.array([traj.at(ti)[0] for ti in t])
+        diag = self.rec.controller
+        faults = int(diag.get("faults", "0")) - (faults0 or 0)
+        return TrajectoryResult(name, t, x_ref, x_true, float(diag.get("u_max_v", "nan")),
+                                time.monotonic() - wall0, faults)
+
+    def _pause(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+
+def plot_result(result: TrajectoryResult, path) -> None:
+    """Reference and position, error, and command of one run as a PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    ax[0].plot(result.t, result.x_ref * 1e3, label="reference x_d")
+    ax[0].plot(result.t, result.x_true * 1e3, "--", label="position x (true)")
+    ax[0].set_ylabel("mm")
+    ax[0].legend(loc="best")
+    ax[0].set_title(f"{result.name}: max |e| {result.max_error * 1e6:.1f} um, RMS "
+                    f"{result.rms_error * 1e6:.1f} um, max |u| {result.max_u:.2f} V")
+    ax[1].plot(result.t, result.error * 1e6)
+    ax[1].axhline(100, color="r", lw=0.8, ls=":")
+    ax[1].axhline(-100, color="r", lw=0.8, ls=":", label="0.1 mm requirement")
+    ax[1].set_ylabel("x - x_d [um]")
+    ax[1].legend(loc="best")
+    ax[2].plot(result.t, (result.x_true - result.x_true[0]) * 1e3, lw=0.8)
+    ax[2].set_ylabel("x - x(0) [mm]")
+    ax[2].set_xlabel("t [s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

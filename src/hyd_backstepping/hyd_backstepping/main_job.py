@@ -1,0 +1,118 @@
+"""The main job: the whole graph on the simulated rig, each node in its own process.
+
+    ros2 run hyd_backstepping main_job [--lockstep] [--plots DIR]
+
+Starts the simulator, the reference node and the backstepping controller as separate processes,
+runs the controller's test set (config/trajectories.yaml: test_set) from rest at each trajectory's
+start under the 50 bar load, and prints per trajectory the max and RMS position error (true
+position minus reference) and max |u|, with a PNG plot of each run. Stops every process it
+started, also on Ctrl-C or SIGTERM.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Optional, Sequence
+
+import rclpy
+
+from hyd_msgs_util import contract
+from hyd_msgs_util.config_files import config_path, load_yaml
+from hyd_msgs_util.launcher import LaunchError, ProcessGroup, param_args
+from hyd_msgs_util.valve_modes import default_mode_table
+
+from .experiment import RigSession, SessionError, plot_result
+from .trajectories import load_trajectory_file
+
+REQUIREMENT = 100e-6  # m: position error below 0.1 mm (seed 000 §5)
+LOAD_PRESSURE = 50e5  # Pa: the test load (rig.md §5)
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def start_graph(group: ProcessGroup, lockstep: bool, composed: bool = False) -> None:
+    """Simulator, reference and controller; the controller drives the pump directly (no selector).
+    Separate processes, or (`composed`) one process with one executor."""
+    if composed:
+        group.start("hyd_backstepping", "composed", args=["--lockstep"] if lockstep else [])
+        return
+    sim_time = {"use_sim_time": lockstep}
+    group.start("hyd_plant_sim", "simulator", param_args({"lockstep": lockstep}))
+    group.start("hyd_backstepping", "reference", param_args(sim_time))
+    group.start("hyd_backstepping", "controller", [
+        *param_args(sim_time), "-r", f"{contract.CONTROL_COMMAND.name}:={contract.PUMP_VOLTAGE.name}"])
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--lockstep", action="store_true",
+                        help="simulator advances one period per command (faster than real time)")
+    parser.add_argument("--composed", action="store_true",
+                        help="simulator, reference and controller in one process (less CPU)")
+    parser.add_argument("--plots", default="log/main_job",
+                        help="directory for the tracking plots (PNG)")
+    parser.add_argument("--trajectories", nargs="*", help="run these instead of the test set")
+    parser.add_argument("--quiet", action="store_true", help="do not echo the nodes' output")
+    opts = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, _interrupt)
+
+    trajectories = load_trajectory_file(config_path("trajectories.yaml"))
+    names = opts.trajectories or load_yaml(config_path("trajectories.yaml"))["test_set"]
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    plots = Path(opts.plots)
+    plots.mkdir(parents=True, exist_ok=True)
+    print(f"main job: simulator + reference + backstepping controller "
+          f"({'one process' if opts.composed else 'separate processes'}), "
+          f"{'lockstep' if opts.lockstep else 'real time at 1 kHz'}, 50 bar load; "
+          f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}", flush=True)
+    results = []
+    code = 0
+    rclpy.init()
+    session = None
+    try:
+        with ProcessGroup(env=env, echo=None if opts.quiet else sys.stdout) as group:
+            start_graph(group, opts.lockstep, opts.composed)
+            session = RigSession("main_job")
+            session.wait_for_graph()
+            session.set_up_rig(default_mode_table().mode(1).pattern, LOAD_PRESSURE)
+            for name in names:
+                traj = trajectories[name]
+                print(f"main job: {name}: {traj.duration:g} s from {traj.start * 1e3:.1f} mm", flush=True)
+                r = session.run_trajectory(traj)
+                results.append(r)
+                plot_result(r, plots / f"{name}.png")
+                print(f"main job: {r.line()}", flush=True)
+                for node in group.nodes:
+                    if not node.running():
+                        raise SessionError(f"{node.name} exited with code {node.returncode}")
+    except (LaunchError, SessionError) as exc:
+        print(f"main job: {exc}", file=sys.stderr, flush=True)
+        code = 2
+    except KeyboardInterrupt:
+        print("main job: interrupted; all nodes stopped", flush=True)
+        code = 130
+    finally:
+        if session is not None:
+            session.close()
+        rclpy.try_shutdown()
+    if results:
+        print("\nmain job: test set, true position minus reference, 50 bar load")
+        for r in results:
+            verdict = "ok" if r.max_error < REQUIREMENT and r.max_u <= 10.0 else "FAILS 0.1 mm"
+            print(f"  {r.line()}  {verdict}")
+        print(f"  plots: {plots}/")
+        if any(r.max_error >= REQUIREMENT for r in results):
+            code = code or 1
+    print("main job: done" if code == 0 else f"main job: FAILED ({code})", flush=True)
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

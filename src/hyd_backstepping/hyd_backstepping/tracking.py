@@ -1,0 +1,69 @@
+"""Small pieces of the control loop that need no ROS: pairing samples with references, and
+running tracking statistics. No rclpy import."""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from typing import Optional
+
+from .trajectories import RefPoint
+
+
+class ReferenceBuffer:
+    """The latest reference points by stamp (a few periods' worth)."""
+
+    def __init__(self, keep: int = 256):
+        self.keep = keep
+        self._points: "OrderedDict[int, RefPoint]" = OrderedDict()
+
+    def clear(self) -> None:
+        self._points.clear()
+
+    def add(self, stamp_ns: int, point: RefPoint) -> None:
+        self._points[stamp_ns] = point
+        self._points.move_to_end(stamp_ns)
+        while len(self._points) > self.keep:
+            self._points.popitem(last=False)
+
+    def newest(self) -> Optional[int]:
+        """Stamp of the newest point, or None."""
+        return next(reversed(self._points), None)
+
+    def exact(self, stamp_ns: int) -> Optional[RefPoint]:
+        return self._points.get(stamp_ns)
+
+    def extrapolated(self, stamp_ns: int, max_age_ns: int) -> Optional[RefPoint]:
+        """The point nearest to `stamp_ns` (before or after it) carried to it by its derivatives
+        (Taylor to third order), if it is at most `max_age_ns` away; else None."""
+        best = min(self._points, key=lambda s: abs(s - stamp_ns), default=None)
+        if best is None or abs(stamp_ns - best) > max_age_ns:
+            return None
+        x, v, a, j = self._points[best]
+        dt = (stamp_ns - best) * 1e-9
+        return (x + v * dt + a * dt * dt / 2 + j * dt ** 3 / 6, v + a * dt + j * dt * dt / 2,
+                a + j * dt, j)
+
+
+class TrackingStats:
+    """Running max |e| and RMS of e (m) since the last reset, and max |u| (V)."""
+
+    def __init__(self):
+        self.reset()
+
+    def reset(self) -> None:
+        self.n = 0
+        self._sum_sq = 0.0
+        self.max_abs = 0.0
+        self.max_u = 0.0
+
+    def add(self, error: float, u: float) -> None:
+        if not math.isfinite(error):
+            return
+        self.n += 1
+        self._sum_sq += error * error
+        self.max_abs = max(self.max_abs, abs(error))
+        self.max_u = max(self.max_u, abs(u))
+
+    @property
+    def rms(self) -> float:
+        return math.sqrt(self._sum_sq / self.n) if self.n else 0.0
