@@ -37,6 +37,6 @@ trajectories:
       - {type: poly7, distance: 0.05, duration: 10.0}
       - {type: sine, amplitude: 0.003, frequency: 0.25, duration: 8.0}
       - {type: smooth_step, height: -0.01, tau: 0.3, duration: 4.0}
-      - {type: poly7, distance: -0.04, duration: 5.0}
+      - {type: poly7, distance: -0.04, duration: 8.0}
       - {type: hold, duration: 1.0}
 test_set: [sine-5mm-0.2Hz, sine-2mm-0.5Hz, poly-100mm-20s, poly-10mm-2s]

@@ -45,7 +45,7 @@ No rclpy import.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from typing import Optional
 
 from hyd_msgs_util.sample import MeasuredSample
@@ -186,11 +186,7 @@ class BacksteppingController:
         f_load = s.p_l * prm.A1
         fric = prm.fc * math.tanh(vd / prm.v_coulomb) if prm.friction_model == "coulomb" else prm.fc
 
-        e1 = x1 - xd
-        x2d = vd - g_.k1 * e1
-        e2 = x2 - x2d
-        x2d_dot = ad - g_.k1 * (x2 - vd)
-        x3d = prm.Dv * x2 + fric + f_load + prm.m * (x2d_dot - g_.k2 * e2 - g_.rho1 / g_.rho2 * e1)
+        e1, e2, x3d = force_demand(prm, g_, x1, x2, (xd, vd, ad), fric, f_load)
         e3 = x3 - x3d
         x3d_dot = self.d3.update(x3d, n)
 
@@ -218,10 +214,31 @@ class BacksteppingController:
         return ControlOutput(self.u, "", saturated, x1, x2, e1)
 
 
+def force_demand(prm: RigParams, g: BacksteppingGains, x1: float, x2: float,
+                 ref: tuple[float, float, float], fric: float, f_load: float) -> tuple[float, float, float]:
+    """(e1, e2, x3d) of steps 1-2 (module docstring): the force F_HY [N] that makes
+    V2' = -rho1 k1 e1^2 - rho2 k2 e2^2 + (rho2/m) e2 e3."""
+    xd, vd, ad = ref
+    e1 = x1 - xd
+    x2d = vd - g.k1 * e1
+    e2 = x2 - x2d
+    x2d_dot = ad - g.k1 * (x2 - vd)
+    x3d = prm.Dv * x2 + fric + f_load + prm.m * (x2d_dot - g.k2 * e2 - g.rho1 / g.rho2 * e1)
+    return e1, e2, x3d
+
+
 def gains_from_mapping(values, prefix: str = "gains.") -> BacksteppingGains:
     """Gains from flat parameters `<prefix>k1` ... `<prefix>kf5`."""
     return BacksteppingGains(**{n: float(values[prefix + n]) for n in GAIN_NAMES})
 
 
-def with_gain(gains: BacksteppingGains, **changes: float) -> BacksteppingGains:
-    return replace(gains, **changes)
+
+CONTROLLER_NODE_NAME = "backstepping_controller"
+
+
+def default_settings() -> tuple[BacksteppingGains, ObserverSettings]:
+    """Gains and observer settings of config/controller.yaml (for scripts, benchmarks, tests)."""
+    from hyd_msgs_util.config_files import read_defaults
+    v = read_defaults(CONTROLLER_NODE_NAME, ["controller.yaml"])
+    obs = ObserverSettings(**{f.name: v[f"observer.{f.name}"] for f in fields(ObserverSettings)})
+    return gains_from_mapping(v), obs

@@ -32,13 +32,13 @@ from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
 from hyd_plant_sim.model_params import model_param_defs
 from hyd_plant_sim.rig_params import from_mapping
 
-from .backstepping import (GAIN_NAMES, BacksteppingController, ObserverSettings,
+from .backstepping import (CONTROLLER_NODE_NAME, GAIN_NAMES, BacksteppingController, ObserverSettings,
                            gains_from_mapping)
 from .estimators import VELOCITY_SOURCES
 from .reference_generator import DONE, RUNNING, Status
 from .tracking import ReferenceBuffer, TrackingStats
 
-NODE_NAME = "backstepping_controller"
+NODE_NAME = CONTROLLER_NODE_NAME
 REFERENCE_WAIT_WALL_S = 1.0
 """A sample waits at most this long (wall time) for its reference, also in lockstep."""
 CONFIG_FILES = ("rig_model.yaml", "controller.yaml")
@@ -115,6 +115,7 @@ class ControllerNode(Node):
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self._pending = None            # (sample, wall time it arrived) waiting for its reference
         self._last_stamp: int | None = None
+        self._last_arrival: int | None = None  # node-clock time the last sample arrived [ns]
         self._fault = "no sample yet"
         self._fault_count = 0
         self._extrapolated = 0
@@ -163,6 +164,7 @@ class ControllerNode(Node):
             self._bad_inputs += 1
             self.get_logger().warning(f"ignoring sample: {exc}", throttle_duration_sec=1.0)
             return
+        self._last_arrival = self.get_clock().now().nanoseconds
         if self._last_stamp is not None:
             if s.stamp_ns == self._last_stamp:
                 return  # a re-sent sample already answered
@@ -218,12 +220,11 @@ class ControllerNode(Node):
             if (now - s.stamp_ns > self.params["reference_timeout_s"] * 1e9
                     or time.monotonic() - wall > REFERENCE_WAIT_WALL_S):
                 self._resolve_pending()
-        if (self._last_stamp is not None and not self._fault.startswith("no sample")
-                and now - self._last_stamp > self.params["stale_after_s"] * 1e9):
-            # samples stopped: 0 V, stamped with the last answered sample, so that it can never
+        if (self._last_arrival is not None and not self._fault.startswith("no sample")
+                and now - self._last_arrival > self.params["stale_after_s"] * 1e9):
+            # samples stopped coming: 0 V, stamped with the last sample, so that it can never
             # count as the answer to a new one
-            self._safe(self._last_stamp, f"no sample for {(now - self._last_stamp) * 1e-6:.0f} ms")
-            self._fault = "no sample since " + self._fault
+            self._safe(self._last_stamp, f"no sample for {(now - self._last_arrival) * 1e-6:.0f} ms")
 
     # ------------------------------------------------------------------ output
     def _control(self, s, point) -> None:

@@ -1,0 +1,117 @@
+"""The control core without ROS: the x3d derivation, guards, gain ramps, observers, and the test
+set closed on the simulator core with its realistic sensors."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from hyd_backstepping.backstepping import (BacksteppingController, default_settings, force_demand)
+from hyd_backstepping.closed_loop import run
+from hyd_backstepping.estimators import DerivativeFilter, force_velocity
+from hyd_backstepping.trajectories import load_trajectory_file
+from hyd_msgs_util.config_files import config_path, load_yaml
+from hyd_msgs_util.sample import MeasuredSample
+from hyd_plant_sim.rig_params import default_rig_params
+from hyd_plant_sim.sensors import SensorConfig
+
+PRM = default_rig_params()
+GAINS, OBS = default_settings()
+TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
+TEST_SET = load_yaml(config_path("trajectories.yaml"))["test_set"]
+
+
+def test_x3d_makes_v2_dot_what_eq46_requires():
+    """V2' = rho1 e1 e1' + rho2 e2 e2' with the plant's x1' and x2' must equal
+    -rho1 k1 e1^2 - rho2 k2 e2^2 + (rho2/m) e2 e3 for any state and reference."""
+    rng = np.random.default_rng(4)
+    g = dataclasses.replace(GAINS, rho1=2.0, rho2=0.03)  # ratios away from 1 so a slip would show
+    for _ in range(200):
+        x1, x2, x3 = 0.25 + rng.normal() * 1e-3, rng.normal() * 5e-3, 1.6e5 + rng.normal() * 2e4
+        ref = (0.25 + rng.normal() * 1e-3, rng.normal() * 5e-3, rng.normal() * 1e-2)
+        fric, f_load = 3596.0, 50e5 * PRM.A1
+        e1, e2, x3d = force_demand(PRM, g, x1, x2, ref, fric, f_load)
+        e3 = x3 - x3d
+        x1_dot, x2_dot = x2, (x3 - PRM.Dv * x2 - fric - f_load) / PRM.m
+        x2d_dot = ref[2] - g.k1 * (x2 - ref[1])  # eq. (45)
+        v2_dot = g.rho1 * e1 * (x1_dot - ref[1]) + g.rho2 * e2 * (x2_dot - x2d_dot)
+        want = -g.rho1 * g.k1 * e1 ** 2 - g.rho2 * g.k2 * e2 ** 2 + g.rho2 / PRM.m * e2 * e3
+        assert v2_dot == pytest.approx(want, rel=1e-9, abs=1e-12 * abs(want) + 1e-30)
+
+
+def sample(stamp, **kw):
+    base = dict(x=0.25, p_a=52.2e5, p_b=1.98e5, p_l=50e5, alpha=0.0, end_left=False,
+                end_right=False, x_raw=0.25)
+    base.update(kw)
+    return MeasuredSample(stamp_ns=stamp, **base)
+
+
+def test_non_finite_input_gives_zero_volts_and_a_fault():
+    c = BacksteppingController(PRM, GAINS, 1e-3, OBS)
+    for k in range(50):
+        out = c.update(sample(k * 1_000_000), (0.2501, 0.0, 0.0, 0.0))
+        assert not out.fault
+    out = c.update(sample(50_000_000, p_a=math.nan), (0.2501, 0.0, 0.0, 0.0))
+    assert out.u == 0.0 and "non-finite" in out.fault
+    out = c.update(sample(51_000_000), (0.2501, 0.0, 0.0, 0.0))
+    assert not out.fault and math.isfinite(out.u)
+
+
+def test_output_is_saturated_to_the_pump_range():
+    c = BacksteppingController(PRM, GAINS, 1e-3, OBS)
+    us = [c.update(sample(k * 1_000_000), (0.30, 0.0, 0.0, 0.0)).u for k in range(100)]
+    assert max(abs(u) for u in us) == PRM.u_max  # a 50 mm error asks for more than 10 V
+
+
+def test_force_velocity_matches_the_plant_in_steady_motion():
+    from hyd_plant_sim.plant_model import steady_pressures
+    for v in (1e-3, 6e-3, 12e-3):
+        p_a, p_b = steady_pressures(PRM, v, 50e5)
+        assert force_velocity(PRM, p_a, p_b, 50e5, v) == pytest.approx(v, rel=1e-9)
+
+
+def test_derivative_filter_bridges_lost_samples():
+    a, b = DerivativeFilter(150.0, 1e-3), DerivativeFilter(150.0, 1e-3)
+    for k in range(200):
+        a.update(0.01 * k * 1e-3)              # ramp of 0.01 /s, every sample
+        if k % 5 == 0:
+            b.update(0.01 * k * 1e-3, 5 if k else 1)   # every fifth sample only
+    assert b.value == pytest.approx(a.value, rel=1e-6) == pytest.approx(0.01, rel=1e-6)
+
+
+@pytest.mark.parametrize("name", TEST_SET)
+def test_test_set_on_the_simulator_core_with_realistic_sensors(name):
+    """Deterministic (seeded) runs of the loop the DDS acceptance runs: the 0.1 mm requirement
+    and the 30 um aim."""
+    c = BacksteppingController(PRM, GAINS, 1e-3, OBS)
+    r = run(TRAJ[name], c, PRM, SensorConfig(encoder_raw_offset=0.1234, encoder_offset=0.1234))
+    assert r.faults == 0
+    assert r.max_error < 30e-6, r.summary()
+    assert r.max_u <= 10.0
+    # the command is "relatively steady": sample-to-sample changes stay small
+    assert np.sqrt(np.mean(np.diff(r.u) ** 2)) < 0.5
+
+
+def test_gain_change_mid_run_ramps_in_without_a_jump():
+    traj = TRAJ["sine-2mm-0.5Hz"]
+    c = BacksteppingController(PRM, GAINS, 1e-3, OBS)
+    new = dataclasses.replace(GAINS, k1=25.0, k3=60.0, kf3=120.0)
+
+    def change(k, sim):
+        if k == 5000:
+            c.set_gains(new, ramp_s=0.2)
+    r = run(traj, c, PRM, SensorConfig(), on_step=change)
+    du = np.abs(np.diff(r.u))
+    around = du[4990:5250].max()
+    elsewhere = np.percentile(du[1000:4900], 99.9)
+    assert around < 2.0 * elsewhere, (around, elsewhere)
+    assert c.gains == new
+    assert r.max_error < 100e-6
+
+
+def test_model_mismatch_stays_within_the_requirement():
+    """The plant 50 % stiffer oil and 20 % more damping than the controller assumes."""
+    plant = dataclasses.replace(PRM, Eo=PRM.Eo * 1.5, Dv=PRM.Dv * 1.2)
+    c = BacksteppingController(PRM, GAINS, 1e-3, OBS)
+    r = run(TRAJ["poly-10mm-2s"], c, PRM, SensorConfig(), plant_prm=plant)
+    assert r.max_error < 100e-6, r.summary()
