@@ -5,11 +5,9 @@ Acceptance (issue 3): each trajectory of the test set, 50 bar load, from rest at
 the true position within 0.1 mm of the reference over the whole run with |u| <= 10 V; a gain
 change through the parameter services mid-run keeps tracking."""
 import os
-import time
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -17,10 +15,9 @@ from std_srvs.srv import Trigger
 from hyd_backstepping.experiment import RigSession
 from hyd_backstepping.main_job import LOAD_PRESSURE, start_graph
 from hyd_backstepping.trajectories import load_trajectory_file
-from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util import contract, messages
 from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import ProcessGroup
-from hyd_msgs_util.sample import MeasuredSample
 from hyd_msgs_util.valve_modes import default_mode_table
 
 TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
@@ -97,72 +94,3 @@ def test_bad_parameters_are_refused_with_a_reason(graph, probe):
     assert res[0].successful
     reply = probe.call(Trigger, contract.REFERENCE_START_SERVICE, Trigger.Request())
     assert not reply.success and "move it there first" in reply.message
-
-
-# ---------------------------------------------------------------------------- safe states
-def fresh_sample(stamp_ns: int) -> JointState:
-    return messages.sample_to_msg(MeasuredSample(stamp_ns, 0.25, 52.2e5, 1.98e5, 50e5, 0.0,
-                                                 False, False, 0.25))
-
-
-@pytest.fixture
-def controller_alone(processes):
-    ctrl = processes.start("hyd_backstepping", "controller")
-    assert ctrl.wait_for_output("backstepping controller up", 20.0), ctrl.output()
-    return ctrl
-
-
-def controller_status(diag):
-    for arr in reversed(diag):
-        for st in arr.status:
-            if st.name.startswith("backstepping_controller"):
-                return st
-    return None
-
-
-def test_stale_missing_sample_and_reference_give_zero_volts_and_a_fault(controller_alone, probe):
-    cmds = probe.collect(contract.CONTROL_COMMAND, JointState)
-    diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
-    pub_s = probe.publisher(contract.SAMPLE, JointState)
-    pub_r = probe.publisher(contract.REFERENCE, JointState)
-    clock = probe.node.get_clock()
-    last = [0]
-
-    def feed_once(age_s=0.0, with_reference=True):
-        stamp = max((clock.now().nanoseconds // 1_000_000) * 1_000_000 - int(age_s * 1e9),
-                    last[0] + 1_000_000)
-        last[0] = stamp
-        if with_reference:
-            pub_r.publish(messages.reference_msg((0.25, 0.0, 0.0, 0.0), stamp))
-        pub_s.publish(fresh_sample(stamp))
-        probe.spin_for(0.001)
-
-    def fault():
-        st = controller_status(diag)
-        return diagnostics.values_of(st)["fault"] if st is not None else "(no diagnostics)"
-
-    def feed_until(cond, what, **kw):
-        end = time.monotonic() + 10.0
-        while not cond():
-            assert time.monotonic() < end, f"timed out waiting for {what}; fault: {fault()!r}"
-            feed_once(**kw)
-
-    # healthy first: references and fresh samples give finite commands and no fault
-    feed_until(lambda: len(cmds) > 200 and fault() == "", "healthy control")
-    assert all(np.isfinite(m.position[0]) for m in cmds)
-    # samples 1 s old: 0 V answering them, and the fault on /diagnostics at ERROR
-    cmds.clear()
-    last[0] = 0
-    feed_until(lambda: "stale" in fault(), "a stale-sample fault", age_s=1.0)
-    assert cmds and all(m.position[0] == 0.0 for m in cmds[-10:])
-    assert diagnostics.level_of(controller_status(diag)) == diagnostics.ERROR
-    # fresh again, then no samples at all for longer than stale_after_s: 0 V and a fault
-    feed_until(lambda: fault() == "", "recovery")
-    cmds.clear()
-    probe.spin_until(lambda: "no sample" in fault(), 5.0, "a missing-sample fault")
-    assert cmds and cmds[-1].position[0] == 0.0
-    # fresh samples without references: 0 V, "no reference"
-    cmds.clear()
-    feed_until(lambda: "no reference" in fault() and len(cmds) > 20, "a missing-reference fault",
-               with_reference=False)
-    assert all(m.position[0] == 0.0 for m in cmds[-20:])

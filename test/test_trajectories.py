@@ -113,6 +113,15 @@ def test_generator_start_rules_run_and_hold_the_end():
     assert (st.trajectory, st.state, st.start_ns) == ("up", DONE, t0)
 
 
+def test_generator_takes_fast_motion_after_lost_samples_for_motion():
+    g = gen()
+    g.on_sample(1_000_000, 0.25)
+    g.request_start()
+    g.on_sample(2_000_000, 0.25)
+    g.on_sample(202_000_000, 0.2524)  # 200 ms unseen at up to 12.7 mm/s: 2.4 mm is possible
+    assert g.state == RUNNING and g.restarts == 0
+
+
 @pytest.mark.parametrize("next_stamp, x", [(500_000, 0.25), (3_500_000, 0.25), (3_000_000, 0.262)],
                          ids=["clock back", "off the grid", "position jump"])
 def test_generator_restarts_when_the_rig_does(next_stamp, x):

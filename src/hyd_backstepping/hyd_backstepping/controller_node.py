@@ -104,7 +104,8 @@ class ControllerNode(Node):
                                            contract.CONTROL_COMMAND.qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos)
-        self.create_subscription(JointState, contract.SAMPLE.name, self._on_sample, contract.SAMPLE.qos)
+        self.create_subscription(JointState, contract.SAMPLE.name, self._on_sample,
+                                 contract.NEWEST_SAMPLE_QOS)
         self.create_subscription(JointState, contract.REFERENCE.name, self._on_reference,
                                  contract.REFERENCE.qos)
         self.create_subscription(String, contract.REFERENCE_STATUS.name, self._on_status,

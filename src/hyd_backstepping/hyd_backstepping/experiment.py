@@ -212,6 +212,9 @@ class RigSession:
                           pending[1], 30.0)
                 pending = None
             st = self.rec.status
+            if st is not None and (st.trajectory != name or st.start_ns != start_ns
+                                   or st.state not in (RUNNING, DONE)):
+                raise SessionError(f"the run of {name} was interrupted: reference status {st.text()}")
             # done, every sample of the run seen, and a controller report from after its end
             return (st is not None and st.state == DONE and st.start_ns == start_ns
                     and newest >= end_ns and self.rec.controller_stamp >= end_ns)

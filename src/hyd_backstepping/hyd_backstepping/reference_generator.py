@@ -9,8 +9,8 @@ takes effect at the first stamp not yet sent, i.e. `lead` periods after the requ
 stopped or done, the reference holds a position at rest. A start is refused (with the reason) unless the piston rests
 within `start_tolerance` of the trajectory's start. The rig restarted (a simulator reset) when a
 stamp is earlier than the last one, off the grid of the stamps already sent, or the position
-jumps by more than `max_jump` in one sample: the generator then goes idle, holds where the piston
-is, and sends from the new stamp on.
+moved by more than `max_jump` plus what the rig can travel at full speed since the last sample:
+the generator then goes idle, holds where the piston is, and sends from the new stamp on.
 No rclpy import.
 """
 from __future__ import annotations
@@ -119,7 +119,8 @@ class ReferenceGenerator:
         if self._last_stamp is not None and (
                 stamp_ns < self._last_stamp
                 or (stamp_ns - self._last_stamp) % self.period_ns != 0
-                or (self.last_x is not None and abs(x - self.last_x) > self.max_jump)):
+                or (self.last_x is not None and abs(x - self.last_x) > self.max_jump
+                    + self.limits.max_speed * (stamp_ns - self._last_stamp) * 1e-9)):
             # the rig restarted: forget the run, hold where the piston is, send from here on
             self.state, self._start_pending, self._last_sent, self.hold = IDLE, False, None, x
             self.restarts += 1

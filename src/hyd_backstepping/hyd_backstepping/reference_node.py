@@ -75,7 +75,8 @@ class ReferenceNode(Node):
                                                 contract.REFERENCE_STATUS.qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos)
-        self.create_subscription(JointState, contract.SAMPLE.name, self._on_sample, contract.SAMPLE.qos)
+        self.create_subscription(JointState, contract.SAMPLE.name, self._on_sample,
+                                 contract.NEWEST_SAMPLE_QOS)
         self.create_service(Trigger, contract.REFERENCE_START_SERVICE, self._on_start)
         self.create_service(Trigger, contract.REFERENCE_STOP_SERVICE, self._on_stop)
         self.create_timer(1.0, self._publish_diagnostics)

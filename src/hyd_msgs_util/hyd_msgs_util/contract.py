@@ -16,6 +16,12 @@ SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         durability=DurabilityPolicy.VOLATILE)
 """Measured data at the control rate: the newest matters, a late sample is worthless."""
 
+NEWEST_SAMPLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                               reliability=ReliabilityPolicy.BEST_EFFORT,
+                               durability=DurabilityPolicy.VOLATILE)
+"""How a control loop reads the samples: only the newest. After the process stalled it gets one
+fresh sample, not a backlog of stale ones (recorders and evaluators keep a deep queue instead)."""
+
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
