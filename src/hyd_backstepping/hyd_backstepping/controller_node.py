@@ -119,6 +119,7 @@ class ControllerNode(Node):
         self._last_arrival: int | None = None  # node-clock time the last sample arrived [ns]
         self._fault = "no sample yet"
         self._fault_count = 0
+        self._run_faults = 0  # faults since the last trajectory start
         self._extrapolated = 0
         self._saturated = 0
         self._bad_inputs = 0
@@ -156,6 +157,7 @@ class ControllerNode(Node):
         if st.state == RUNNING and (st.trajectory, st.start_ns) != self._run:
             self._run = (st.trajectory, st.start_ns)
             self.stats.reset()  # the statistics cover one trajectory run (and the hold after it)
+            self._run_faults = 0
         self._trajectory = st.trajectory if st.state in (RUNNING, DONE) else ""
 
     def _on_sample(self, msg: JointState) -> None:
@@ -243,6 +245,7 @@ class ControllerNode(Node):
             self.get_logger().error(f"fault: {reason}: 0 V", throttle_duration_sec=1.0)
         self._fault = reason
         self._fault_count += 1
+        self._run_faults += 1
         self.ctrl.u = 0.0
         self._send(0.0, stamp_ns)
 
@@ -256,6 +259,7 @@ class ControllerNode(Node):
             f"tracking {self._trajectory or '(hold)'}: max |e| {self.stats.max_abs * 1e6:.1f} um")
         values = {
             "trajectory": self._trajectory, "fault": self._fault, "faults": self._fault_count,
+            "run_start_ns": self._run[1], "run_faults": self._run_faults,
             "error_max_m": self.stats.max_abs, "error_rms_m": self.stats.rms,
             "error_samples": self.stats.n, "u_max_v": self.stats.max_u,
             "saturated_samples": self._saturated, "references_extrapolated": self._extrapolated,

@@ -200,13 +200,10 @@ class RigSession:
         start_ns = self.rec.status.start_ns
         end_ns = start_ns + int(round(traj.duration * 1e9))
         pending = gain_change
-        faults0: Optional[int] = None
 
         def finished() -> bool:
-            nonlocal pending, faults0
+            nonlocal pending
             newest = self.rec.newest
-            if faults0 is None and self.rec.controller:
-                faults0 = int(self.rec.controller.get("faults", "0"))
             if pending is not None and newest >= start_ns + pending[0] * 1e9:
                 self._set(AsyncParameterClient(self.node, CONTROLLER_NODE), CONTROLLER_NODE,
                           pending[1], 30.0)
@@ -217,7 +214,8 @@ class RigSession:
                 raise SessionError(f"the run of {name} was interrupted: reference status {st.text()}")
             # done, every sample of the run seen, and a controller report from after its end
             return (st is not None and st.state == DONE and st.start_ns == start_ns
-                    and newest >= end_ns and self.rec.controller_stamp >= end_ns)
+                    and newest >= end_ns and self.rec.controller_stamp >= end_ns
+                    and self.rec.controller.get("run_start_ns") == str(start_ns))
         self.spin_until(finished, timeout, f"{name} to finish")
         self.rec.recording = False
         stamps = sorted(s for s in self.rec.truth if start_ns <= s <= end_ns)
@@ -227,7 +225,7 @@ class RigSession:
         x_true = np.array([self.rec.truth[s] for s in stamps])
         x_ref = np.array([traj.at(ti)[0] for ti in t])
         diag = self.rec.controller
-        faults = int(diag.get("faults", "0")) - (faults0 or 0)
+        faults = int(diag.get("run_faults", "0"))
         return TrajectoryResult(name, t, x_ref, x_true, float(diag.get("u_max_v", "nan")),
                                 time.monotonic() - wall0, faults)
 
