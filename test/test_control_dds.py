@@ -18,7 +18,6 @@ from hyd_backstepping.trajectories import load_trajectory_file
 from hyd_msgs_util import contract, messages
 from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import ProcessGroup
-from hyd_msgs_util.valve_modes import default_mode_table
 
 TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
 TEST_SET = load_yaml(config_path("trajectories.yaml"))["test_set"]
@@ -32,7 +31,7 @@ def graph(ros):
     session = RigSession("test_session")
     try:
         session.wait_for_graph()
-        session.set_up_rig(default_mode_table().mode(1).pattern, LOAD_PRESSURE)
+        session.prepare_rig(LOAD_PRESSURE)
         yield group, session
     finally:
         session.close()

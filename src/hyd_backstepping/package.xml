@@ -9,6 +9,7 @@
 
   <exec_depend>hyd_msgs_util</exec_depend>
   <exec_depend>hyd_plant_sim</exec_depend>
+  <exec_depend>hyd_io_bridge</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

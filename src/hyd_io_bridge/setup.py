@@ -16,5 +16,9 @@ setup(
     maintainer_email="maintainers@hyd-rig.org",
     description="hyd-rig valve selector and hardware I/O bridge",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": [
+            "selector = hyd_io_bridge.selector_node:main",
+        ],
+    },
 )

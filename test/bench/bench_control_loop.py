@@ -173,8 +173,7 @@ def run_tracking() -> None:
     from hyd_backstepping.trajectories import load_trajectory_file
     from hyd_msgs_util.config_files import config_path, load_yaml
     from hyd_msgs_util.launcher import ProcessGroup
-    from hyd_msgs_util.valve_modes import default_mode_table
-    trajectories = load_trajectory_file(config_path("trajectories.yaml"))
+        trajectories = load_trajectory_file(config_path("trajectories.yaml"))
     names = load_yaml(config_path("trajectories.yaml"))["test_set"]
     for label, lockstep, composed in (("lockstep, separate processes", True, False),
                                       ("real time 1 kHz, separate processes", False, False),
@@ -185,7 +184,7 @@ def run_tracking() -> None:
             start_graph(g, lockstep, composed)
             s = RigSession("bench_session")
             s.wait_for_graph()
-            s.set_up_rig(default_mode_table().mode(1).pattern, LOAD_PRESSURE)
+            s.prepare_rig(LOAD_PRESSURE)
             rig = wall = 0.0
             for n in names:
                 r = s.run_trajectory(trajectories[n])

@@ -6,8 +6,8 @@ rclpy pays per message and per process: on a 2-core machine a graph of 1 kHz nod
 each, is CPU-bound (README, Benchmarks). Composed, the nodes are the same classes with the same
 parameters, topics and services as when run alone -- only the process is shared, so the graph's
 contract does not change. `--lockstep` runs the simulator in lockstep and the other nodes on its
-/clock. The controller's output goes to the actuator topic unless `--selector-in-path` says a
-selector will forward it. Stops cleanly on SIGINT and SIGTERM.
+/clock. Without the selector in `--nodes`, the controller's output is remapped straight to the
+actuator topic (a bench set-up without the safety gate). Stops cleanly on SIGINT and SIGTERM.
 """
 from __future__ import annotations
 
@@ -24,19 +24,21 @@ from hyd_msgs_util.node_main import (EXIT_CONFIG, EXIT_OK, init_with_signal_stop
                                     spin_until_shutdown)
 from hyd_msgs_util.rig_errors import StartupError
 
-NODES = ("simulator", "reference", "controller")
+NODES = ("simulator", "selector", "reference", "controller")
 
 
-def _factories(lockstep: bool, selector_in_path: bool) -> dict[str, Callable[[], rclpy.node.Node]]:
+def _factories(lockstep: bool, without_selector: bool) -> dict[str, Callable[[], rclpy.node.Node]]:
+    from hyd_io_bridge.selector_node import SelectorNode
     from hyd_plant_sim.simulator_node import SimulatorNode
 
     from .controller_node import ControllerNode
     from .reference_node import ReferenceNode
     sim_time = [Parameter("use_sim_time", value=lockstep)]
-    remap = [] if selector_in_path else [
+    remap = [] if not without_selector else [
         "--ros-args", "-r", f"{contract.CONTROL_COMMAND.name}:={contract.PUMP_VOLTAGE.name}"]
     return {
         "simulator": lambda: SimulatorNode(parameter_overrides=[Parameter("lockstep", value=lockstep)]),
+        "selector": lambda: SelectorNode(parameter_overrides=sim_time),
         "reference": lambda: ReferenceNode(parameter_overrides=sim_time),
         "controller": lambda: ControllerNode(parameter_overrides=sim_time, cli_args=remap),
     }
@@ -49,14 +51,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lockstep", action="store_true")
     parser.add_argument("--nodes", nargs="+", choices=NODES, default=list(NODES))
-    parser.add_argument("--selector-in-path", action="store_true",
-                        help="leave the controller's output on /hyd/control/pump_voltage")
     opts = parser.parse_args(own)
     init_with_signal_stop(["composed", *ros_args])
     nodes = []
     code = EXIT_OK
     try:
-        factories = _factories(opts.lockstep, opts.selector_in_path)
+        factories = _factories(opts.lockstep, "selector" not in opts.nodes)
         executor = make_executor()
         for name in opts.nodes:
             node = factories[name]()

@@ -39,8 +39,11 @@ from .reference_generator import DONE, RUNNING, Status
 from .tracking import ReferenceBuffer, TrackingStats
 
 NODE_NAME = CONTROLLER_NODE_NAME
-REFERENCE_WAIT_WALL_S = 1.0
-"""A sample waits at most this long (wall time) for its reference, also in lockstep."""
+REFERENCE_WAIT_WALL_S = 0.3
+"""A sample waits at most this long (wall time) for its reference, also in lockstep; shorter than
+the selector's wall watchdog, so a missing reference ends in this node's 0 V, not in an all-stop."""
+RESTART_HORIZON_NS = 1_000_000_000
+"""After a clock restart, references up to this far ahead of the new clock are kept."""
 CONFIG_FILES = ("rig_model.yaml", "controller.yaml")
 
 _GAIN_DOC = {
@@ -176,7 +179,7 @@ class ControllerNode(Node):
                 # held for the old clock are worthless, the observers start again
                 self.get_logger().info("sample clock restarted (simulator reset): observers restart")
                 self.ctrl.reset()
-                self.refs.clear()
+                self.refs.keep_clock(s.stamp_ns, self.period_ns, RESTART_HORIZON_NS)
                 self._pending = None
         self._last_stamp = s.stamp_ns
         age = self.get_clock().now().nanoseconds - s.stamp_ns

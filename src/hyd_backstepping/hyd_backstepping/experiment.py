@@ -21,14 +21,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import FluidPressure, JointState
-from std_msgs.msg import String, UInt8MultiArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.node_main import make_executor
+from hyd_msgs_util.valve_modes import default_mode_table
 
 from .reference_generator import DONE, RUNNING, Status
 from .trajectories import Trajectory
@@ -36,6 +37,8 @@ from .trajectories import Trajectory
 SIM_NODE = "plant_sim"
 REFERENCE_NODE = "reference"
 CONTROLLER_NODE = "backstepping_controller"
+SELECTOR_NODE = "selector"
+WORKING_MODE = 1  # working cylinder forward: the mode the controller runs in
 
 
 class SessionError(RuntimeError):
@@ -97,13 +100,16 @@ class RigSession:
                               contract.DIAGNOSTICS.qos)
         n.create_subscription(String, contract.REFERENCE_STATUS.name, self._on_status,
                               contract.REFERENCE_STATUS.qos)
-        self.pub_valves = n.create_publisher(UInt8MultiArray, contract.VALVES.name, contract.VALVES.qos)
-        self.pub_load = n.create_publisher(FluidPressure, contract.LOAD_PRESSURE.name,
-                                           contract.LOAD_PRESSURE.qos)
+        n.create_subscription(DiagnosticStatus, contract.SAFETY_STATE.name, self._on_safety,
+                              contract.SAFETY_STATE.qos)
         self._sim_params = AsyncParameterClient(n, SIM_NODE)
         self._ref_params = AsyncParameterClient(n, REFERENCE_NODE)
+        self._sel_params = AsyncParameterClient(n, SELECTOR_NODE)
         self._reset = n.create_client(Trigger, contract.SIM_RESET_SERVICE)
         self._start = n.create_client(Trigger, contract.REFERENCE_START_SERVICE)
+        self._sel_reset = n.create_client(Trigger, contract.SELECTOR_RESET_SERVICE)
+        self._sel_mode = n.create_client(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=WORKING_MODE))
+        self.safety: dict[str, str] = {}
 
     # ------------------------------------------------------------------ plumbing
     def close(self) -> None:
@@ -142,6 +148,9 @@ class RigSession:
             if stamp > self.rec.newest:
                 self.rec.newest = stamp
 
+    def _on_safety(self, msg: DiagnosticStatus) -> None:
+        self.safety = diagnostics.values_of(msg)
+
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:  # taken also when not recording: wait_for_graph looks for it
             if st.name.startswith(CONTROLLER_NODE):
@@ -156,18 +165,34 @@ class RigSession:
 
     # ------------------------------------------------------------------ operations
     def wait_for_graph(self, timeout: float = 60.0) -> None:
-        """Until the simulator, the reference node and the controller all answer (parameter
-        services up, and a first controller report): a run must not start before its controller."""
-        for client, node in ((self._sim_params, SIM_NODE), (self._ref_params, REFERENCE_NODE),
+        """Until the simulator, the selector, the reference node and the controller all answer
+        (parameter services up, a first controller report): a run must not start without them."""
+        for client, node in ((self._sim_params, SIM_NODE), (self._sel_params, SELECTOR_NODE),
+                             (self._ref_params, REFERENCE_NODE),
                              (AsyncParameterClient(self.node, CONTROLLER_NODE), CONTROLLER_NODE)):
             self.spin_until(client.services_are_ready, timeout, f"{node} to come up")
         self.spin_until(lambda: bool(self.rec.controller), timeout, "a controller report")
+        self.spin_until(lambda: bool(self.safety), timeout, "the selector's safety state")
 
-    def set_up_rig(self, pattern, load_pressure: float) -> None:
-        """Valves and load as the simulator should have them (latched, and after every reset)."""
-        self.pub_valves.publish(messages.valves_msg(pattern))
-        self.pub_load.publish(messages.load_pressure_msg(load_pressure))
-        self._pattern, self._load = list(pattern), load_pressure
+    def prepare_rig(self, load_pressure: float) -> None:
+        """Load pressure on the selector, any start-up all-stop reset, mode 1 (working cylinder
+        forward) selected -- through the selector, the only path to the valves."""
+        self._load = float(load_pressure)
+        self._pattern = list(default_mode_table().mode(WORKING_MODE).pattern)
+        self._set(self._sel_params, SELECTOR_NODE, {"load_pressure": self._load}, 30.0)
+        self.ensure_running()
+
+    def ensure_running(self) -> None:
+        """Reset a latched all-stop (if any) and select the working mode; SessionError if refused."""
+        if self.safety.get("stopped") == "True":
+            reply = self._call(self._sel_reset, contract.SELECTOR_RESET_SERVICE, 30.0)
+            if not reply.success:
+                raise SessionError(f"selector refused the reset: {reply.message}")
+        reply = self._call(self._sel_mode, contract.SELECTOR_MODE_SERVICE.format(n=WORKING_MODE), 30.0)
+        if not reply.success:
+            raise SessionError(f"selector refused mode {WORKING_MODE}: {reply.message}")
+        self.spin_until(lambda: self.safety.get("mode") == str(WORKING_MODE)
+                        and self.safety.get("stopped") == "False", 10.0, "mode 1 on the selector")
 
     def run_trajectory(self, traj: Trajectory, timeout: float = 600.0,
                        gain_change: Optional[tuple[float, dict]] = None) -> TrajectoryResult:
@@ -183,6 +208,7 @@ class RigSession:
         reply = self._call(self._reset, contract.SIM_RESET_SERVICE, 30.0)
         if not reply.success:
             raise SessionError(f"simulator reset failed: {reply.message}")
+        self.ensure_running()
         self.rec = _Recorder(status=self.rec.status, controller=self.rec.controller,
                              controller_stamp=self.rec.controller_stamp)
         # the reference node must see the reset rig before it accepts the start
@@ -208,6 +234,8 @@ class RigSession:
                 self._set(AsyncParameterClient(self.node, CONTROLLER_NODE), CONTROLLER_NODE,
                           pending[1], 30.0)
                 pending = None
+            if self.safety.get("stopped") == "True":
+                raise SessionError(f"all-stop during {name}: {self.safety.get('cause')}")
             st = self.rec.status
             if st is not None and (st.trajectory != name or st.start_ns != start_ns
                                    or st.state not in (RUNNING, DONE)):

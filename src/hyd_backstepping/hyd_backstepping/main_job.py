@@ -20,10 +20,8 @@ from typing import Optional, Sequence
 
 import rclpy
 
-from hyd_msgs_util import contract
 from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import LaunchError, ProcessGroup, param_args
-from hyd_msgs_util.valve_modes import default_mode_table
 
 from .experiment import RigSession, SessionError, plot_result
 from .trajectories import load_trajectory_file
@@ -37,16 +35,16 @@ def _interrupt(signum, frame) -> None:
 
 
 def start_graph(group: ProcessGroup, lockstep: bool, composed: bool = False) -> None:
-    """Simulator, reference and controller; the controller drives the pump directly (no selector).
-    Separate processes, or (`composed`) one process with one executor."""
+    """Simulator, selector, reference and controller: the controller's command reaches the pump
+    only through the selector. Separate processes, or (`composed`) one process and executor."""
     if composed:
         group.start("hyd_backstepping", "composed", args=["--lockstep"] if lockstep else [])
         return
-    sim_time = {"use_sim_time": lockstep}
+    sim_time = param_args({"use_sim_time": lockstep})
     group.start("hyd_plant_sim", "simulator", param_args({"lockstep": lockstep}))
-    group.start("hyd_backstepping", "reference", param_args(sim_time))
-    group.start("hyd_backstepping", "controller", [
-        *param_args(sim_time), "-r", f"{contract.CONTROL_COMMAND.name}:={contract.PUMP_VOLTAGE.name}"])
+    group.start("hyd_io_bridge", "selector", sim_time)
+    group.start("hyd_backstepping", "reference", sim_time)
+    group.start("hyd_backstepping", "controller", sim_time)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -68,7 +66,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     plots = Path(opts.plots)
     plots.mkdir(parents=True, exist_ok=True)
-    print(f"main job: simulator + reference + backstepping controller "
+    print(f"main job: simulator + selector + reference + backstepping controller "
           f"({'one process' if opts.composed else 'separate processes'}), "
           f"{'lockstep' if opts.lockstep else 'real time at 1 kHz'}, 50 bar load; "
           f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}", flush=True)
@@ -81,7 +79,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             start_graph(group, opts.lockstep, opts.composed)
             session = RigSession("main_job")
             session.wait_for_graph()
-            session.set_up_rig(default_mode_table().mode(1).pattern, LOAD_PRESSURE)
+            session.prepare_rig(LOAD_PRESSURE)
             for name in names:
                 traj = trajectories[name]
                 print(f"main job: {name}: {traj.duration:g} s from {traj.start * 1e3:.1f} mm", flush=True)

@@ -25,6 +25,14 @@ class ReferenceBuffer:
         while len(self._points) > self.keep:
             self._points.popitem(last=False)
 
+    def keep_clock(self, stamp_ns: int, period_ns: int, horizon_ns: int) -> None:
+        """After the rig's clock restarted at `stamp_ns`: keep only points that belong to the new
+        clock -- on its grid and at most `horizon_ns` ahead (points of the new clock may arrive
+        before the first sample of it does)."""
+        for s in list(self._points):
+            if (s - stamp_ns) % period_ns or not stamp_ns <= s <= stamp_ns + horizon_ns:
+                del self._points[s]
+
     def newest(self) -> Optional[int]:
         """Stamp of the newest point, or None."""
         return next(reversed(self._points), None)

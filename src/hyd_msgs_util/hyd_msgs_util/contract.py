@@ -80,8 +80,20 @@ CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", SENSOR_QOS,
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", COMMAND_QOS,
                     "status[]: one entry per node, 1 Hz", "every node")
 
+MANUAL_COMMAND = Topic("/hyd/manual/pump_voltage", "sensor_msgs/msg/JointState", COMMAND_QOS,
+                       "name/position: u_pump [V]: the operator's manual pump command", "operator panel")
+MODE_REQUEST = Topic("/hyd/selector/mode_request", "std_msgs/msg/UInt8", COMMAND_QOS,
+                     "data: working mode 1..5 (seed 000 Table 6)", "operator panel / experiments")
+ALL_STOP_REQUEST = Topic("/hyd/safety/all_stop_request", "std_msgs/msg/String", LATCHED_QOS,
+                         "data: the cause; every message is one all-stop request",
+                         "anyone (panels, the I/O bridge, supervisors)")
+SAFETY_STATE = Topic("/hyd/safety/state", "diagnostic_msgs/msg/DiagnosticStatus", LATCHED_QOS,
+                     "level ERROR while an all-stop is latched; message = its cause; values: mode, "
+                     "manual, stopped, returning", "selector")
+
 TOPICS: tuple[Topic, ...] = (SAMPLE, PUMP_VOLTAGE, CONTROL_COMMAND, REFERENCE, REFERENCE_STATUS,
-                             VALVES, LOAD_PRESSURE, GROUND_TRUTH, CLOCK, DIAGNOSTICS)
+                             VALVES, LOAD_PRESSURE, MANUAL_COMMAND, MODE_REQUEST, ALL_STOP_REQUEST,
+                             SAFETY_STATE, GROUND_TRUTH, CLOCK, DIAGNOSTICS)
 
 SIM_RESET_SERVICE = "/hyd/sim/reset"
 """std_srvs/srv/Trigger: restore the simulator's initial state (time restarts at 0)."""
@@ -90,6 +102,17 @@ REFERENCE_START_SERVICE = "/hyd/reference/start"
 """std_srvs/srv/Trigger: start the selected trajectory at the next sample."""
 REFERENCE_STOP_SERVICE = "/hyd/reference/stop"
 """std_srvs/srv/Trigger: stop the trajectory and hold the present reference position."""
+
+SELECTOR_ALL_STOP_SERVICE = "/hyd/selector/all_stop"
+"""std_srvs/srv/Trigger: all-stop now (0 V, mode 2, latched)."""
+SELECTOR_RESET_SERVICE = "/hyd/selector/reset"
+"""std_srvs/srv/Trigger: clear a latched all-stop (refused while its cause persists)."""
+SELECTOR_MANUAL_SERVICE = "/hyd/selector/manual"
+"""std_srvs/srv/SetBool: manual override on (true) / off (false, bumpless or refused)."""
+SELECTOR_MODE_SERVICE = "/hyd/selector/set_mode_{n}"
+"""std_srvs/srv/Trigger, one per mode n = 1..5 (the panel's mode buttons)."""
+SELECTOR_RETURN_SERVICE = "/hyd/selector/return_to_start"
+"""std_srvs/srv/Trigger: run the cylinder back with mode 3 and stop at the start position."""
 
 REFERENCE_CHANNELS = ("x_d", "v_d", "a_d", "j_d")
 """Channels of a reference message, SI: m, m/s, m/s^2, m/s^3."""

@@ -69,19 +69,23 @@ class RigSimulator:
     def reset(self, initial: Optional[InitialConditions] = None,
               origin_ns: int = 0) -> MeasuredSample:
         """Back to the initial state (optionally new initial conditions); plant time 0, stamps
-        from `origin_ns` on; the noise stream restarts."""
+        from `origin_ns` on; the noise stream restarts. Commanded valves and load setpoint stay
+        (initial.pattern and initial.p_l apply to them only until the first command)."""
         if initial is not None:
             self.initial = initial
         init = self.initial
         self.origin_ns = int(origin_ns)
         self.step_count = 0
-        self.u = 0.0
-        self.pattern: Pattern = validate_pattern(init.pattern)
+        self.u = 0.0  # the pump command restarts at 0 V; valves and load setpoint are commanded from
+        #               outside (the selector) and keep their last commanded values
+        if not self.counters.accepted["valves"]:
+            self.pattern: Pattern = validate_pattern(init.pattern)
         ports, self.mode = self._ports_for(self.pattern)
         state = rest_state(self.prm, init.x, init.p_l, ports, p_b=init.p_b)
         self.plant.set_state(state)
         self.plant.set_ports(ports)
-        self.plant.p_l_setpoint = init.p_l
+        if not self.counters.accepted["load"]:
+            self.plant.p_l_setpoint = init.p_l
         self.sensors.reseed(self.sensors.config.seed)
         self.last_sample = self.sensors.measure(self.plant.state, self.origin_ns)
         return self.last_sample

@@ -1,0 +1,16 @@
+# Working-mode selector (hyd_io_bridge selector): the only path to the actuators.
+# Safety limits are read-only at run time (rig.md §4).
+selector:
+  ros__parameters:
+    safety:
+      u_max: 10.0              # V, pump valve range; commands beyond are refused / trip
+      watchdog_s: 0.05         # s, automatic operation: a controller command older than this trips
+      sample_timeout_s: 0.1    # s, no sample for this long trips
+      wall_watchdog_s: 1.0     # s of wall time: both watchdogs also when simulated time stands still
+      pressure_limit: 2.5e7    # Pa, 250 bar system limit (§1): any pressure above trips
+      manual_switch_limit: 0.5 # V, manual -> automatic only if the two commands are this close
+    load_pressure: 5.0e6       # Pa abs, load pressure setpoint sent to the relief valve (50 bar)
+    initial_mode: 2            # mode at start-up (2: all stop, not latched) (read-only)
+    return:
+      start_position: 0.01     # m, return to start runs mode 3 until the piston is here
+      tolerance: 0.0005        # m

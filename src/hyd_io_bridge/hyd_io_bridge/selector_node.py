@@ -1,0 +1,266 @@
+"""ROS node `selector`: the five-mode valve selector with manual override and all-stop.
+
+    ros2 run hyd_io_bridge selector
+
+The only publisher of the actuator topics (pump voltage, valves, load pressure). Inputs: the
+controller's /hyd/control/pump_voltage, the manual /hyd/manual/pump_voltage, mode requests
+(/hyd/selector/mode_request or the /hyd/selector/set_mode_N services), all-stop requests
+(/hyd/selector/all_stop service or /hyd/safety/all_stop_request), and the measured samples.
+The latched all-stop state is published on /hyd/safety/state (transient local: a node that starts
+later sees it). Every event goes to the log and /diagnostics with its reason. Logic: selector.py.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Mapping
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import String, UInt8, UInt8MultiArray
+from std_srvs.srv import SetBool, Trigger
+
+from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util.node_main import run_node
+from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
+from hyd_msgs_util.units import PA_PER_BAR
+from hyd_msgs_util.valve_mode_params import valve_mode_param_defs
+from hyd_msgs_util.valve_modes import MODE_NUMBERS, pattern_to_str, table_from_parameters
+
+from .selector import Actuation, SafetyLimits, Selector
+
+NODE_NAME = "selector"
+CONFIG_FILES = ("valve_modes.yaml", "selector.yaml")
+
+PARAM_DEFS = (
+    ParamDef("safety.u_max", "pump valve range", "V", 0.1, 100.0, read_only=True),
+    ParamDef("safety.watchdog_s", "controller command older than this trips", "s", 1e-3, 10.0,
+             read_only=True),
+    ParamDef("safety.sample_timeout_s", "no sample for this long trips", "s", 1e-3, 10.0,
+             read_only=True),
+    ParamDef("safety.wall_watchdog_s", "the watchdogs in wall time (simulated time may stop)", "s",
+             0.01, 60.0, read_only=True),
+    ParamDef("safety.pressure_limit", "system pressure limit: any pressure above trips", "Pa",
+             1e5, 3.5e7, read_only=True),
+    ParamDef("safety.manual_switch_limit", "manual -> automatic only within this difference", "V",
+             0.0, 20.0, read_only=True),
+    ParamDef("load_pressure", "load pressure setpoint", "Pa", 0.0, 250.0 * PA_PER_BAR),
+    ParamDef("initial_mode", "mode at start-up", "", 1, 5, read_only=True, kind=int),
+    ParamDef("return.start_position", "return to start stops here", "m", 0.0, 0.5),
+    ParamDef("return.tolerance", "return to start tolerance", "m", 1e-6, 0.01),
+)
+
+
+class SelectorNode(Node):
+    def __init__(self, **node_options) -> None:
+        super().__init__(NODE_NAME, **node_options)
+        self.params = ParameterBinder(self, (*valve_mode_param_defs(), *PARAM_DEFS), CONFIG_FILES,
+                                      on_change=self._on_change)
+        v = self.params.values
+        limits = SafetyLimits(u_max=v["safety.u_max"], watchdog_s=v["safety.watchdog_s"],
+                              sample_timeout_s=v["safety.sample_timeout_s"],
+                              wall_watchdog_s=v["safety.wall_watchdog_s"],
+                              pressure_limit=v["safety.pressure_limit"],
+                              manual_switch_limit=v["safety.manual_switch_limit"])
+        self.sel = Selector(table_from_parameters(v), limits, v["load_pressure"],
+                            v["return.start_position"], v["return.tolerance"], mode=v["initial_mode"])
+        self.pub_u = self.create_publisher(JointState, contract.PUMP_VOLTAGE.name, contract.PUMP_VOLTAGE.qos)
+        self.pub_valves = self.create_publisher(UInt8MultiArray, contract.VALVES.name, contract.VALVES.qos)
+        self.pub_load = self.create_publisher(FluidPressure, contract.LOAD_PRESSURE.name,
+                                              contract.LOAD_PRESSURE.qos)
+        self.pub_state = self.create_publisher(DiagnosticStatus, contract.SAFETY_STATE.name,
+                                               contract.SAFETY_STATE.qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
+                                              contract.DIAGNOSTICS.qos)
+        self.create_subscription(JointState, contract.SAMPLE.name, self._on_sample, contract.SAMPLE.qos)
+        self.create_subscription(JointState, contract.CONTROL_COMMAND.name, self._on_controller,
+                                 contract.CONTROL_COMMAND.qos)
+        self.create_subscription(JointState, contract.MANUAL_COMMAND.name, self._on_manual,
+                                 contract.MANUAL_COMMAND.qos)
+        self.create_subscription(UInt8, contract.MODE_REQUEST.name, self._on_mode_request,
+                                 contract.MODE_REQUEST.qos)
+        self.create_subscription(String, contract.ALL_STOP_REQUEST.name, self._on_stop_request,
+                                 contract.ALL_STOP_REQUEST.qos)
+        self.create_service(Trigger, contract.SELECTOR_ALL_STOP_SERVICE, self._srv_all_stop)
+        self.create_service(Trigger, contract.SELECTOR_RESET_SERVICE, self._srv_reset)
+        self.create_service(SetBool, contract.SELECTOR_MANUAL_SERVICE, self._srv_manual)
+        self.create_service(Trigger, contract.SELECTOR_RETURN_SERVICE, self._srv_return)
+        for n in MODE_NUMBERS:
+            self.create_service(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=n),
+                                lambda req, res, n=n: self._srv_mode(n, res))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.002, self._watchdog, clock=steady)  # fires even if sim time stops
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self._sent_pattern = None
+        self._sent_load = None
+        self._stop_latency_ns = []   # request -> 0 V published, per all-stop [ns]
+        self._counts = {"commands": 0, "stops": 0, "resets": 0, "refused": 0, "bad_inputs": 0}
+        self._emit(Actuation(0.0, self.sel.pattern, self.sel.load_pressure, 0), force=True)
+        self._publish_state()
+        self.get_logger().info(f"selector up: mode {self.sel.mode}, load "
+                               f"{self.sel.load_pressure / PA_PER_BAR:.1f} bar, watchdog "
+                               f"{limits.watchdog_s * 1e3:.0f} ms, pressure limit "
+                               f"{limits.pressure_limit / PA_PER_BAR:.0f} bar")
+
+    # ------------------------------------------------------------------ plumbing
+    def _now(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _emit(self, act: Actuation | None, force: bool = False) -> None:
+        """Send an Actuation: valves and load only when they change (latched topics), then the
+        pump voltage -- so a pattern change is out before the command of the same period."""
+        if act is None:
+            return
+        if force or act.pattern != self._sent_pattern:
+            self.pub_valves.publish(messages.valves_msg(act.pattern))
+            self._sent_pattern = act.pattern
+        if force or act.load_pressure != self._sent_load:
+            self.pub_load.publish(messages.load_pressure_msg(act.load_pressure, act.stamp_ns))
+            self._sent_load = act.load_pressure
+        self.pub_u.publish(messages.pump_voltage_msg(act.u, act.stamp_ns))
+        self._counts["commands"] += 1
+        self._flush_events()
+
+    def _flush_events(self) -> None:
+        changed = False
+        for ev in self.sel.take_events():
+            changed = True
+            if ev.kind == "stop":
+                self._counts["stops"] += 1
+                self.get_logger().error(ev.text)
+            elif ev.kind == "refused":
+                self._counts["refused"] += 1
+                self.get_logger().warning(ev.text)
+            else:
+                if ev.kind == "reset":
+                    self._counts["resets"] += 1
+                self.get_logger().info(ev.text)
+        if changed:
+            self._publish_state()
+
+    def _stop(self, cause: str) -> None:
+        t0 = time.monotonic_ns()
+        self._emit(self.sel.all_stop(cause))
+        self._stop_latency_ns.append(time.monotonic_ns() - t0)
+
+    def _on_change(self, changed: dict[str, Any]) -> None:
+        v = self.params.values
+        self.sel.load_pressure = v["load_pressure"]
+        self.sel.start_position = v["return.start_position"]
+        self.sel.start_tolerance = v["return.tolerance"]
+        if "load_pressure" in changed:
+            self._emit(Actuation(self.sel._u_now(), self.sel.pattern, self.sel.load_pressure,
+                                 self.sel.last.sample.stamp_ns if self.sel.last.sample else 0))
+
+    # ------------------------------------------------------------------ inputs
+    def _on_sample(self, msg: JointState) -> None:
+        try:
+            s = messages.sample_from_msg(msg)
+        except messages.MessageError as exc:
+            self._counts["bad_inputs"] += 1
+            self._stop(f"bad sample: {exc}")
+            return
+        self._emit(self.sel.on_sample(s, self._now(), time.monotonic()))
+
+    def _on_controller(self, msg: JointState) -> None:
+        try:
+            stamp, u = messages.pump_voltage_from_msg(msg)
+        except messages.MessageError as exc:
+            self._counts["bad_inputs"] += 1
+            self._stop(f"bad controller command: {exc}")
+            return
+        self._emit(self.sel.on_controller(stamp, u, self._now(), time.monotonic()))
+
+    def _on_manual(self, msg: JointState) -> None:
+        try:
+            _, u = messages.pump_voltage_from_msg(msg)
+        except messages.MessageError as exc:
+            self._counts["bad_inputs"] += 1
+            self._stop(f"bad manual command: {exc}")
+            return
+        _, act = self.sel.on_manual(u)
+        self._emit(act)
+        self._flush_events()
+
+    def _on_mode_request(self, msg: UInt8) -> None:
+        _, act = self.sel.request_mode(int(msg.data))
+        self._emit(act)
+        self._flush_events()
+
+    def _on_stop_request(self, msg: String) -> None:
+        self._stop(f"requested on {contract.ALL_STOP_REQUEST.name}: {msg.data or '(no cause given)'}")
+
+    def _watchdog(self) -> None:
+        act = self.sel.tick(self._now(), time.monotonic())
+        if act is not None:
+            self._emit(act)
+
+    # ------------------------------------------------------------------ services
+    def _srv_all_stop(self, request, response):
+        self._stop("all-stop service")
+        response.success, response.message = True, f"all-stop latched: {self.sel.cause}"
+        return response
+
+    def _srv_reset(self, request, response):
+        reason = self.sel.reset(self._now(), "reset service")
+        self._flush_events()
+        response.success = not reason
+        response.message = reason or "all-stop reset; valves in mode 2 until a mode is requested"
+        if not reason:
+            self._emit(Actuation(0.0, self.sel.pattern, self.sel.load_pressure,
+                                 self.sel.last.sample.stamp_ns if self.sel.last.sample else 0))
+        return response
+
+    def _srv_manual(self, request, response):
+        reason = self.sel.set_manual(bool(request.data))
+        self._flush_events()
+        response.success = not reason
+        response.message = reason or f"manual override {'on' if request.data else 'off'}"
+        return response
+
+    def _srv_mode(self, n: int, response):
+        reason, act = self.sel.request_mode(n)
+        self._emit(act)
+        self._flush_events()
+        response.success = not reason
+        response.message = reason or f"mode {n}: {pattern_to_str(self.sel.pattern)}"
+        return response
+
+    def _srv_return(self, request, response):
+        reason = self.sel.return_to_start()
+        self._flush_events()
+        response.success = not reason
+        response.message = reason or "returning to the start with mode 3"
+        return response
+
+    # ------------------------------------------------------------------ reporting
+    def _state_status(self) -> DiagnosticStatus:
+        sel = self.sel
+        level = diagnostics.ERROR if sel.stopped else diagnostics.OK
+        message = f"ALL STOP: {sel.cause}" if sel.stopped else (
+            f"mode {sel.mode}{' (manual)' if sel.manual else ''}{' (returning)' if sel.returning else ''}")
+        return diagnostics.status("selector: safety state", level, message, {
+            "stopped": sel.stopped, "cause": sel.cause, "mode": sel.mode,
+            "pattern": pattern_to_str(sel.pattern), "manual": sel.manual,
+            "manual_u_v": sel.u_manual, "returning": sel.returning,
+            "direction": sel.direction()})
+
+    def _publish_state(self) -> None:
+        self.pub_state.publish(self._state_status())
+
+    def _publish_diagnostics(self) -> None:
+        st = self._state_status()
+        lat = sorted(self._stop_latency_ns)
+        st.values += [KeyValue(key=k, value=str(v)) for k, v in self._counts.items()]
+        if lat:
+            st.values.append(KeyValue(key="all_stop_reaction_max_us", value=f"{lat[-1] / 1e3:.1f}"))
+        self.pub_diag.publish(diagnostics.array(self.get_clock().now().to_msg(), st))
+
+
+def main(args=None) -> int:
+    return run_node(SelectorNode, args, name=NODE_NAME)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
