@@ -237,6 +237,7 @@ class Selector:
     def on_sample(self, s: MeasuredSample, now_ns: int, wall: float) -> Optional[Actuation]:
         """A measured sample: fault checks; answered here unless the controller answers it."""
         self.last.sample, self.last.sample_time, self.last.sample_wall = s, now_ns, wall
+        was_returning = self.returning
         if not self.stopped:
             fault = self._pressure_over(s) or self._end_switch_ahead(s)
             if fault:
@@ -244,9 +245,9 @@ class Selector:
         if self.returning and s.x <= self.start_position + self.start_tolerance:
             self.returning, self.mode = False, ALL_STOP_MODE
             self._event("mode", f"back at the start ({s.x * 1e3:.2f} mm): mode 2")
-        if self.automatic:
+        if self.automatic and not was_returning:
             return None  # the controller answers this sample
-        return self._act(self._u_now(), s.stamp_ns)
+        return self._act(self._u_now(), s.stamp_ns)  # incl. the switch to mode 2 ending a return
 
     def on_bad_input(self, what: str) -> Actuation:
         """A malformed or non-finite message on an input: all-stop."""

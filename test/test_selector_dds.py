@@ -1,0 +1,201 @@
+"""The selector over real DDS with real processes (issue 4 acceptance): each mode's pattern reaches
+the simulated rig, manual precedence, all-stop within one control period and latched (also for a
+subscriber that starts later), reset rules, and each automatic trip."""
+import math
+import time
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String, UInt8, UInt8MultiArray
+from std_srvs.srv import SetBool, Trigger
+
+from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util.launcher import param_args
+from hyd_msgs_util.sample import MeasuredSample
+from hyd_msgs_util.valve_modes import default_mode_table
+
+TABLE = default_mode_table()
+
+
+class Panel:
+    """The operator's side of the selector, on the test's probe node."""
+
+    def __init__(self, probe):
+        self.probe = probe
+        self.state = probe.collect(contract.SAFETY_STATE, DiagnosticStatus)
+        self.valves = probe.collect(contract.VALVES, UInt8MultiArray)
+        self.pump = probe.collect(contract.PUMP_VOLTAGE, JointState)
+        self.pub_ctrl = probe.publisher(contract.CONTROL_COMMAND, JointState)
+        self.pub_manual = probe.publisher(contract.MANUAL_COMMAND, JointState)
+        self.pub_sample = probe.publisher(contract.SAMPLE, JointState)
+        probe.spin_until(lambda: self.state, 20.0, "the selector's latched state")
+
+    def call(self, name, srv=Trigger, data=None):
+        req = srv.Request()
+        if data is not None:
+            req.data = data
+        return self.probe.call(srv, name, req)
+
+    def values(self):
+        return diagnostics.values_of(self.state[-1])
+
+    def stopped(self):
+        return self.values()["stopped"] == "True"
+
+    def mode(self, n):
+        return self.call(contract.SELECTOR_MODE_SERVICE.format(n=n))
+
+    def reset(self):
+        return self.call(contract.SELECTOR_RESET_SERVICE)
+
+
+def start_selector(processes, **params):
+    sel = processes.start("hyd_io_bridge", "selector", param_args(params))
+    assert sel.wait_for_output("selector up", 20.0), sel.output()
+    return sel
+
+
+def sample_msg(stamp_ns, x=0.25, p_a=52e5, right=False):
+    return messages.sample_to_msg(MeasuredSample(stamp_ns, x, p_a, 2e5, 50e5, 0.0, False, right, x))
+
+
+def test_modes_reach_the_rig_and_manual_takes_precedence(processes, probe):
+    sim = processes.start("hyd_plant_sim", "simulator")
+    assert sim.wait_for_output("simulated rig up", 20.0)
+    start_selector(processes)
+    panel = Panel(probe)
+    diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
+    assert panel.call(contract.SELECTOR_MANUAL_SERVICE, SetBool, True).success  # no controller here
+    if panel.stopped():
+        assert panel.reset().success
+    for n in (1, 2, 3, 4, 5):
+        assert panel.mode(n).success
+        want = list(TABLE.mode(n).pattern)
+        probe.spin_until(lambda: panel.valves and list(panel.valves[-1].data) == want, 5.0,
+                         f"mode {n}'s pattern on the actuator topic")
+
+        def sim_mode():
+            for arr in reversed(diag):
+                for st in arr.status:
+                    if st.name.startswith("plant_sim"):
+                        return diagnostics.values_of(st)["mode"]
+        probe.spin_until(lambda: sim_mode() == str(n), 5.0, f"the simulator in mode {n}")
+    probe.node.create_publisher(UInt8, contract.MODE_REQUEST.name, contract.MODE_REQUEST.qos).publish(UInt8(data=9))
+    probe.spin_for(0.5)
+    assert list(panel.valves[-1].data) == list(TABLE.mode(5).pattern)  # unknown mode refused
+    # manual precedence: the manual 3 V drives the pump, the controller's 1 V is ignored
+    panel.mode(1)
+    panel.pub_manual.publish(messages.pump_voltage_msg(3.0, 0))
+    for _ in range(100):
+        panel.pub_ctrl.publish(messages.pump_voltage_msg(1.0, 0))
+        probe.spin_for(0.002)
+    probe.spin_until(lambda: panel.pump and panel.pump[-1].position[0] == 3.0, 5.0, "3 V on the pump")
+    assert all(m.position[0] != 1.0 for m in panel.pump[-50:])
+    back = panel.call(contract.SELECTOR_MANUAL_SERVICE, SetBool, False)
+    assert not back.success and "not bumpless" in back.message
+
+
+def test_all_stop_within_one_period_latched_and_reset_rules(processes, probe):
+    sim = processes.start("hyd_plant_sim", "simulator", param_args({"lockstep": True}))
+    assert sim.wait_for_output("simulated rig up", 20.0)
+    start_selector(processes, **{"use_sim_time": True})
+    panel = Panel(probe)
+    samples = probe.collect(contract.SAMPLE, JointState,
+                            callback=lambda m: panel.pub_ctrl.publish(  # the probe is the controller
+                                messages.pump_voltage_msg(6.0, messages.ns_from_time(m.header.stamp))))
+    probe.spin_until(lambda: len(samples) > 50, 20.0, "the lockstep loop")
+    if panel.stopped():
+        assert panel.reset().success
+    assert panel.mode(1).success
+    probe.spin_until(lambda: len(samples) > 600 and panel.pump[-1].position[0] == 6.0, 20.0,
+                     "the rig moving at 6 V")
+    n_pump, n_valves = len(panel.pump), len(panel.valves)
+    t0 = time.monotonic()
+    assert panel.call(contract.SELECTOR_ALL_STOP_SERVICE).success
+    probe.spin_until(lambda: len(panel.pump) > n_pump and len(panel.valves) > n_valves, 5.0,
+                     "0 V and mode 2")
+    latency_ms = (time.monotonic() - t0) * 1e3
+    probe.spin_for(0.3)
+    after = panel.pump[n_pump:]
+    first_zero = next(i for i, m in enumerate(after) if m.position[0] == 0.0)
+    stop_stamp = messages.ns_from_time(after[first_zero].header.stamp)
+    # commands still in flight may answer samples up to the stop's; every later one is 0 V:
+    # the stop takes effect within the control period in which it arrived
+    assert all(m.position[0] == 0.0 for m in after if messages.ns_from_time(m.header.stamp) > stop_stamp)
+    assert all(m.position[0] == 0.0 for m in after[first_zero:])
+    assert list(panel.valves[-1].data) == list(TABLE.mode(2).pattern)
+    assert panel.stopped() and "all-stop service" in panel.values()["cause"]
+    print(f"all-stop: service call -> 0 V and mode 2 seen by another process in {latency_ms:.1f} ms")
+    # the latch survives a subscriber restart: a new node sees it at once
+    from rig_testing import Probe
+    late = Probe("late_subscriber")
+    try:
+        got = late.collect(contract.SAFETY_STATE, DiagnosticStatus)
+        late.spin_until(lambda: got, 5.0, "the latched state")
+        assert diagnostics.values_of(got[-1])["stopped"] == "True"
+    finally:
+        late.close()
+    # reset rules: refused while the manual command is nonzero, then accepted
+    assert panel.call(contract.SELECTOR_MANUAL_SERVICE, SetBool, True).success
+    panel.pub_manual.publish(messages.pump_voltage_msg(2.0, 0))
+    probe.spin_for(0.2)
+    refused = panel.reset()
+    assert not refused.success and "manual command" in refused.message
+    panel.pub_manual.publish(messages.pump_voltage_msg(0.0, 0))
+    probe.spin_for(0.2)
+    assert panel.reset().success and not panel.stopped()
+
+
+TRIPS = {
+    "stale controller": dict(controller=False, expect="watchdog"),
+    "stale sample": dict(stop_samples=True, expect="no sample"),
+    "non-finite controller command": dict(u=math.nan, expect="not finite"),
+    "end switch ahead": dict(right=True, u=2.0, expect="right end switch"),
+    "pressure above 250 bar": dict(p_a=260e5, expect="system limit"),
+    "malformed sample": dict(bad_sample=True, expect="bad sample"),
+    "all-stop request topic": dict(request=True, expect="all_stop_request"),
+}
+
+
+@pytest.mark.parametrize("name", list(TRIPS))
+def test_each_automatic_trip(processes, probe, name):
+    case = TRIPS[name]
+    start_selector(processes)
+    panel = Panel(probe)
+    clock = probe.node.get_clock()
+    stop_pub = probe.publisher(contract.ALL_STOP_REQUEST, String)
+
+    def period(k, faulty):
+        stamp = (clock.now().nanoseconds // 1_000_000) * 1_000_000
+        if faulty and case.get("bad_sample"):
+            m = sample_msg(stamp)
+            m.position = [math.nan] + list(m.position)[1:]
+            panel.pub_sample.publish(m)
+        elif not (faulty and case.get("stop_samples")):
+            panel.pub_sample.publish(sample_msg(stamp, p_a=case.get("p_a", 52e5) if faulty else 52e5,
+                                                right=faulty and case.get("right", False)))
+        if not (faulty and case.get("controller") is False):
+            u = case.get("u", 1.0) if faulty else 1.0
+            panel.pub_ctrl.publish(messages.pump_voltage_msg(u, stamp))
+        if faulty and case.get("request") and k == 0:
+            stop_pub.publish(String(data="e-stop button"))
+        probe.spin_for(0.001)
+
+    for k in range(200):        # healthy automatic operation first
+        period(k, False)
+        if k == 100:
+            if panel.stopped():
+                assert panel.reset().success, panel.values()
+            assert panel.mode(1).success
+    assert not panel.stopped(), panel.values()
+    end = time.monotonic() + 5.0
+    k = 0
+    while not panel.stopped():
+        assert time.monotonic() < end, f"no trip on {name}"
+        period(k, True)
+        k += 1
+    assert case["expect"] in panel.values()["cause"], panel.values()
+    probe.spin_for(0.1)
+    assert panel.pump[-1].position[0] == 0.0
+    assert list(panel.valves[-1].data) == list(TABLE.mode(2).pattern)
