@@ -165,37 +165,38 @@ def test_each_automatic_trip(processes, probe, name):
     panel = Panel(probe)
     clock = probe.node.get_clock()
     stop_pub = probe.publisher(contract.ALL_STOP_REQUEST, String)
+    faulty = {"on": False, "requested": False}
 
-    def period(k, faulty):
+    def feed():  # a timer on the probe plays rig and controller, also during service calls
+        bad = faulty["on"]
         stamp = (clock.now().nanoseconds // 1_000_000) * 1_000_000
-        if faulty and case.get("bad_sample"):
+        if bad and case.get("bad_sample"):
             m = sample_msg(stamp)
             m.position = [math.nan] + list(m.position)[1:]
             panel.pub_sample.publish(m)
-        elif not (faulty and case.get("stop_samples")):
-            panel.pub_sample.publish(sample_msg(stamp, p_a=case.get("p_a", 52e5) if faulty else 52e5,
-                                                right=faulty and case.get("right", False)))
-        if not (faulty and case.get("controller") is False):
-            u = case.get("u", 1.0) if faulty else 1.0
-            panel.pub_ctrl.publish(messages.pump_voltage_msg(u, stamp))
-        if faulty and case.get("request") and k == 0:
+        elif not (bad and case.get("stop_samples")):
+            panel.pub_sample.publish(sample_msg(stamp, p_a=case.get("p_a", 52e5) if bad else 52e5,
+                                                right=bad and case.get("right", False)))
+        if not (bad and case.get("controller") is False):
+            panel.pub_ctrl.publish(messages.pump_voltage_msg(case.get("u", 1.0) if bad else 1.0, stamp))
+        if bad and case.get("request") and not faulty["requested"]:
+            faulty["requested"] = True
             stop_pub.publish(String(data="e-stop button"))
-        probe.spin_for(0.001)
-
-    for k in range(200):        # healthy automatic operation first
-        period(k, False)
-        if k == 100:
-            if panel.stopped():
-                assert panel.reset().success, panel.values()
-            assert panel.mode(1).success
-    assert not panel.stopped(), panel.values()
-    end = time.monotonic() + 5.0
-    k = 0
-    while not panel.stopped():
-        assert time.monotonic() < end, f"no trip on {name}"
-        period(k, True)
-        k += 1
-    assert case["expect"] in panel.values()["cause"], panel.values()
-    probe.spin_for(0.1)
-    assert panel.pump[-1].position[0] == 0.0
-    assert list(panel.valves[-1].data) == list(TABLE.mode(2).pattern)
+    timer = probe.node.create_timer(0.001, feed)
+    try:
+        probe.spin_for(0.3)                     # healthy automatic operation first
+        for _ in range(5):                      # a start-up trip (no controller yet) is reset
+            if panel.reset().success or not panel.stopped():
+                if panel.mode(1).success:
+                    break
+            probe.spin_for(0.1)
+        probe.spin_for(0.3)
+        assert not panel.stopped(), panel.values()
+        faulty["on"] = True
+        probe.spin_until(panel.stopped, 5.0, f"a trip on {name}")
+        assert case["expect"] in panel.values()["cause"], panel.values()
+        probe.spin_for(0.1)
+        assert panel.pump[-1].position[0] == 0.0
+        assert list(panel.valves[-1].data) == list(TABLE.mode(2).pattern)
+    finally:
+        probe.node.destroy_timer(timer)
