@@ -19,6 +19,8 @@ setup(
     entry_points={
         "console_scripts": [
             "selector = hyd_io_bridge.selector_node:main",
+            "virtual_rig = hyd_io_bridge.virtual_rig:main",
+            "io_bridge = hyd_io_bridge.bridge_node:main",
         ],
     },
 )

@@ -34,14 +34,21 @@ def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def start_graph(group: ProcessGroup, lockstep: bool, composed: bool = False) -> None:
+def start_graph(group: ProcessGroup, lockstep: bool, composed: bool = False,
+                virtual_rig: bool = False) -> None:
     """Simulator, selector, reference and controller: the controller's command reaches the pump
-    only through the selector. Separate processes, or (`composed`) one process and executor."""
+    only through the selector. Separate processes, or (`composed`) one process and executor.
+    `virtual_rig`: the plant behind a Modbus TCP server and the I/O bridge in front of it, in place
+    of the simulator's DDS topics -- the path a real rig takes."""
     if composed:
         group.start("hyd_backstepping", "composed", args=["--lockstep"] if lockstep else [])
         return
     sim_time = param_args({"use_sim_time": lockstep})
-    group.start("hyd_plant_sim", "simulator", param_args({"lockstep": lockstep}))
+    if virtual_rig:
+        group.start("hyd_io_bridge", "virtual_rig", param_args({"lockstep": lockstep}))
+        group.start("hyd_io_bridge", "io_bridge", param_args({"lockstep": lockstep}))
+    else:
+        group.start("hyd_plant_sim", "simulator", param_args({"lockstep": lockstep}))
     group.start("hyd_io_bridge", "selector", sim_time)
     group.start("hyd_backstepping", "reference", sim_time)
     group.start("hyd_backstepping", "controller", sim_time)
@@ -53,6 +60,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help="simulator advances one period per command (faster than real time)")
     parser.add_argument("--composed", action="store_true",
                         help="simulator, reference and controller in one process (less CPU)")
+    parser.add_argument("--virtual-rig", action="store_true",
+                        help="the plant behind Modbus TCP and the I/O bridge (the real rig's path)")
     parser.add_argument("--plots", default="log/main_job",
                         help="directory for the tracking plots (PNG)")
     parser.add_argument("--trajectories", nargs="*", help="run these instead of the test set")
@@ -66,7 +75,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     plots = Path(opts.plots)
     plots.mkdir(parents=True, exist_ok=True)
-    print(f"main job: simulator + selector + reference + backstepping controller "
+    plant = "virtual rig over Modbus + I/O bridge" if opts.virtual_rig else "simulator"
+    print(f"main job: {plant} + selector + reference + backstepping controller "
           f"({'one process' if opts.composed else 'separate processes'}), "
           f"{'lockstep' if opts.lockstep else 'real time at 1 kHz'}, 50 bar load; "
           f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}", flush=True)
@@ -76,7 +86,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     session = None
     try:
         with ProcessGroup(env=env, echo=None if opts.quiet else sys.stdout) as group:
-            start_graph(group, opts.lockstep, opts.composed)
+            start_graph(group, opts.lockstep, opts.composed, opts.virtual_rig)
             session = RigSession("main_job")
             session.wait_for_graph()
             session.prepare_rig(LOAD_PRESSURE)

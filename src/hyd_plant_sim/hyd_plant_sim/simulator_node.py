@@ -100,9 +100,11 @@ def initial_conditions(values: Mapping[str, Any]) -> InitialConditions:
 class SimulatorNode(Node):
     """Thin ROS shell around RigSimulator (see module docstring)."""
 
-    def __init__(self, **node_options) -> None:
+    def __init__(self, dds_io: bool = True, **node_options) -> None:
         # node_options (e.g. cli_args, parameter_overrides) let the composed runner configure
-        # this node apart from others in the same process
+        # this node apart from others in the same process. dds_io=False leaves out the sample
+        # topic and the actuator subscriptions: a subclass serves them another way (the virtual
+        # rig over Modbus) and keeps parameters, reset, ground truth, /clock and diagnostics.
         super().__init__(NODE_NAME, **node_options)
         defs = (*model_param_defs(), *valve_mode_param_defs(), *SIM_PARAM_DEFS)
         self.params = ParameterBinder(self, defs, CONFIG_FILES, validate=self._validate,
@@ -117,7 +119,8 @@ class SimulatorNode(Node):
                                 initial_conditions(v), self.period_ns, v["substeps"])
         self.sim.reset(origin_ns=self._origin())
 
-        self.pub_sample = self.create_publisher(JointState, contract.SAMPLE.name, contract.SAMPLE.qos)
+        self.pub_sample = (self.create_publisher(JointState, contract.SAMPLE.name, contract.SAMPLE.qos)
+                           if dds_io else None)
         self.pub_truth = (self.create_publisher(JointState, contract.GROUND_TRUTH.name,
                                                 contract.GROUND_TRUTH.qos)
                           if v["publish_ground_truth"] else None)
@@ -125,12 +128,13 @@ class SimulatorNode(Node):
                           if self.lockstep_mode else None)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos)
-        self.create_subscription(JointState, contract.PUMP_VOLTAGE.name, self._on_pump,
-                                 contract.PUMP_VOLTAGE.qos)
-        self.create_subscription(UInt8MultiArray, contract.VALVES.name, self._on_valves,
-                                 contract.VALVES.qos)
-        self.create_subscription(FluidPressure, contract.LOAD_PRESSURE.name, self._on_load,
-                                 contract.LOAD_PRESSURE.qos)
+        if dds_io:
+            self.create_subscription(JointState, contract.PUMP_VOLTAGE.name, self._on_pump,
+                                     contract.PUMP_VOLTAGE.qos)
+            self.create_subscription(UInt8MultiArray, contract.VALVES.name, self._on_valves,
+                                     contract.VALVES.qos)
+            self.create_subscription(FluidPressure, contract.LOAD_PRESSURE.name, self._on_load,
+                                     contract.LOAD_PRESSURE.qos)
         self.create_service(Trigger, contract.SIM_RESET_SERVICE, self._on_reset)
 
         self._resends = 0
@@ -142,7 +146,8 @@ class SimulatorNode(Node):
         self._catch_ups = 0
         self._rephase = not self.lockstep_mode
         if self.lockstep_mode:
-            self.create_timer(v["lockstep_resend_s"] / 2.0, self._resend_if_unanswered)
+            if dds_io:
+                self.create_timer(v["lockstep_resend_s"] / 2.0, self._resend_if_unanswered)
         else:
             self.create_timer(1.0 / rate, self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -256,12 +261,14 @@ class SimulatorNode(Node):
             self._publish(self.sim.last_sample)
 
     def _publish(self, sample) -> None:
+        """Send the sample (and its clock and true state) out; a subclass may add its own way."""
         if not self.context.ok():
             return  # shutting down (a signal): publishers are going away
         stamp = messages.time_from_ns(sample.stamp_ns)
         if self.pub_clock is not None:
             self.pub_clock.publish(Clock(clock=stamp))
-        self.pub_sample.publish(messages.sample_to_msg(sample))
+        if self.pub_sample is not None:
+            self.pub_sample.publish(messages.sample_to_msg(sample))
         if self.pub_truth is not None:
             self.pub_truth.publish(messages.ground_truth_msg(self.sim.truth(), sample.stamp_ns))
         self._last_publish_wall = time.monotonic()
