@@ -120,6 +120,7 @@ class ControllerNode(Node):
         self._pending = None            # (sample, wall time it arrived) waiting for its reference
         self._last_stamp: int | None = None
         self._last_arrival: int | None = None  # node-clock time the last sample arrived [ns]
+        self._last_sent: tuple[int, float] | None = None  # (stamp, u) of the last command
         self._fault = "no sample yet"
         self._fault_count = 0
         self._run_faults = 0  # faults since the last trajectory start
@@ -173,7 +174,11 @@ class ControllerNode(Node):
         self._last_arrival = self.get_clock().now().nanoseconds
         if self._last_stamp is not None:
             if s.stamp_ns == self._last_stamp:
-                return  # a re-sent sample already answered
+                # a re-sent sample (lockstep: the answer may have been lost): answer it again,
+                # the same way, without running the law twice
+                if self._last_sent is not None and self._last_sent[0] == s.stamp_ns:
+                    self.pub_u.publish(messages.pump_voltage_msg(self._last_sent[1], s.stamp_ns))
+                return
             if s.stamp_ns < self._last_stamp or (s.stamp_ns - self._last_stamp) % self.period_ns:
                 # the rig's clock restarted or changed phase (a simulator reset): the references
                 # held for the old clock are worthless, the observers start again
@@ -254,6 +259,7 @@ class ControllerNode(Node):
 
     def _send(self, u: float, stamp_ns: int) -> None:
         self._commands += 1
+        self._last_sent = (stamp_ns, u)
         self.pub_u.publish(messages.pump_voltage_msg(u, stamp_ns))
 
     def _publish_diagnostics(self) -> None:

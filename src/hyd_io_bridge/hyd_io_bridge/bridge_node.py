@@ -6,6 +6,8 @@ simulator publishes -- the controller cannot tell which it runs against.
 A thread of its own runs the Modbus client: once per period one function-23 transaction writes
 the actuator outputs (from /hyd/actuator/*, i.e. from the selector) and reads the input image,
 which register_map.py converts to SI at this edge (Table 11 gains, encoder offset).
+- Outputs are written only after the selector has sent the valve pattern and the load setpoint;
+  until then the transactions only read.
 - Real time: polls at `rate_hz`; a sample is published only if the rig's step counter moved
   (`stale_polls` polls without a move: the input is stale, nothing is published and an all-stop
   is requested) -- a stale sample is never sent as fresh. Stamp: the time of the read.
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
@@ -117,9 +120,14 @@ class BridgeNode(Node):
         # what the actuators get: until the selector says otherwise, 0 V and mode 2 (fail closed)
         self._cv = threading.Condition()
         self._u = 0.0
-        self._u_stamp: Optional[int] = None
+        # lockstep: answers by the stamp they answer -- a later command for another stamp (the
+        # selector's reply to a mode request, say) must not hide the answer to the present sample
+        self._answers: "OrderedDict[int, float]" = OrderedDict()
         self._pattern = default_mode_table().mode(ALL_STOP_MODE).pattern
         self._load = 0.0
+        # outputs are driven only once the selector has said what the valves and the load setpoint
+        # are; until then the transactions only read (the module keeps its power-up outputs)
+        self._have = {"valves": False, "load": False}
         self._stop = threading.Event()
         self._last: Optional[RawInputs] = None
         self._stats = {"transactions": 0, "samples": 0, "errors": 0, "reconnects": 0,
@@ -142,7 +150,10 @@ class BridgeNode(Node):
             self.get_logger().warning(f"ignoring pump command: {exc}", throttle_duration_sec=1.0)
             return
         with self._cv:
-            self._u, self._u_stamp = max(-10.0, min(10.0, u)), stamp
+            self._u = max(-10.0, min(10.0, u))
+            self._answers[stamp] = self._u
+            while len(self._answers) > 64:
+                self._answers.popitem(last=False)
             self._cv.notify_all()
 
     def _on_valves(self, msg: UInt8MultiArray) -> None:
@@ -153,6 +164,7 @@ class BridgeNode(Node):
             return
         with self._cv:
             self._pattern = pattern
+            self._have["valves"] = True
 
     def _on_load(self, msg: FluidPressure) -> None:
         try:
@@ -162,9 +174,13 @@ class BridgeNode(Node):
             return
         with self._cv:
             self._load = p
+            self._have["load"] = True
 
-    def _outputs(self, answer_step: int) -> list[int]:
+    def _outputs(self, answer_step: int) -> Optional[list[int]]:
+        """The output image, or None while the outputs are not yet known (read only)."""
         with self._cv:
+            if not all(self._have.values()):
+                return None
             return self.rmap.encode_outputs(answer_step, self._u, self._load, self._pattern)
 
     # ------------------------------------------------------------------ the I/O thread
@@ -227,8 +243,10 @@ class BridgeNode(Node):
             stamp = inp.step * self.period_ns
             self._publish_inputs(inp, stamp)
             with self._cv:
-                answered = self._cv.wait_for(lambda: self._u_stamp == stamp or self._stop.is_set(),
+                answered = self._cv.wait_for(lambda: stamp in self._answers or self._stop.is_set(),
                                              timeout=resend)
+                if answered and stamp in self._answers:
+                    self._u = self._answers[stamp]  # the answer to this sample, not a later one
             if not answered:
                 self._stats["resends"] += 1
                 inp = self._exchange(link, None)  # send it again (or the rig was reset meanwhile)

@@ -1,0 +1,76 @@
+"""The I/O bridge against the virtual rig on a Modbus port of its own, with no other graph
+running (issue 4): the simulator's contract, the encoder offset service, a mode reaching the rig's
+valves, and a dropped connection that ends in all-stop and recovers without restarting anyone."""
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+
+from conftest import DOMAIN_ID
+from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util.launcher import param_args
+from hyd_msgs_util.sample import SAMPLE_CHANNELS
+
+PORT = 15300 + DOMAIN_ID
+
+
+def start_rig(group, lockstep=True, **bridge):
+    io = {"io.modbus.port": PORT, "lockstep": lockstep}
+    rig = group.start("hyd_io_bridge", "virtual_rig", param_args(io))
+    assert rig.wait_for_output("virtual rig serving", 20.0), rig.output()
+    br = group.start("hyd_io_bridge", "io_bridge", param_args({**io, **bridge}))
+    assert br.wait_for_output("I/O bridge up", 20.0), br.output()
+    return rig, br
+
+
+def latest(diag, prefix):
+    for arr in reversed(diag):
+        for st in arr.status:
+            if st.name.startswith(prefix):
+                return diagnostics.values_of(st)
+    return {}
+
+
+def test_contract_encoder_zero_valves_and_a_dropped_connection(processes, probe, tmp_path):
+    cal = tmp_path / "calibration.yaml"
+    rig, _ = start_rig(processes, lockstep=False, calibration_file=str(cal))
+    sel = processes.start("hyd_io_bridge", "selector")
+    assert sel.wait_for_output("selector up", 20.0)
+    samples = probe.collect(contract.SAMPLE, JointState)
+    state = probe.collect(contract.SAFETY_STATE, DiagnosticStatus)
+    diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
+    probe.spin_until(lambda: len(samples) > 200, 20.0, "samples from the bridge")
+    # the same contract as the simulator: every channel, in SI, the encoder offset applied
+    s = messages.sample_from_msg(samples[-1])
+    assert list(samples[-1].name) == list(SAMPLE_CHANNELS)
+    assert s.x == pytest.approx(0.25, abs=10.5e-6) and s.x_raw == pytest.approx(0.25 + 0.1234, abs=1e-9)
+    assert s.p_l == pytest.approx(50e5, abs=0.3e5) and 51e5 < s.p_a < 53.5e5
+    # a mode chosen on the selector reaches the rig's valves through the DO word
+    assert probe.call(SetBool, contract.SELECTOR_MANUAL_SERVICE, SetBool.Request(data=True)).success
+    if diagnostics.values_of(state[-1])["stopped"] == "True":
+        assert probe.call(Trigger, contract.SELECTOR_RESET_SERVICE, Trigger.Request()).success
+    assert probe.call(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=3), Trigger.Request()).success
+    probe.spin_until(lambda: latest(diag, "plant_sim").get("mode") == "3", 5.0, "mode 3 on the rig")
+    assert probe.call(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=2), Trigger.Request()).success
+    probe.spin_for(0.5)  # mode 2 holds: let the piston come to rest
+    # zero the encoder here: x becomes 0, the offset is stored
+    reply = probe.call(Trigger, "/hyd/io/zero_encoder", Trigger.Request())
+    assert reply.success, reply.message
+    n = len(samples)
+    probe.spin_until(lambda: len(samples) > n + 50, 5.0, "samples after zeroing")
+    assert abs(messages.sample_from_msg(samples[-1]).x) <= 20e-6 + 1e-9  # within one count
+    assert "encoder_offset" in cal.read_text()
+    # drop the connection: all-stop, and no sample is published while it is down
+    rig.stop()
+    probe.spin_until(lambda: diagnostics.values_of(state[-1])["stopped"] == "True", 5.0, "an all-stop")
+    assert "Modbus connection lost" in diagnostics.values_of(state[-1])["cause"]
+    probe.spin_for(0.3)
+    n = len(samples)
+    probe.spin_for(1.0)
+    assert len(samples) == n, "a sample was published while the rig was gone"
+    # the rig comes back: the bridge reconnects by itself, the all-stop stays until reset
+    processes.start("hyd_io_bridge", "virtual_rig", param_args({"io.modbus.port": PORT}))
+    probe.spin_until(lambda: len(samples) > n + 200, 20.0, "samples after the reconnect")
+    assert diagnostics.values_of(state[-1])["stopped"] == "True"
+    assert probe.call(Trigger, contract.SELECTOR_RESET_SERVICE, Trigger.Request()).success
+    probe.spin_until(lambda: diagnostics.values_of(state[-1])["stopped"] == "False", 5.0, "the reset")
