@@ -33,8 +33,8 @@ def latest(diag, prefix):
 
 def test_contract_encoder_zero_valves_and_a_dropped_connection(processes, probe, tmp_path):
     cal = tmp_path / "calibration.yaml"
-    rig, _ = start_rig(processes, lockstep=False, calibration_file=str(cal))
-    sel = processes.start("hyd_io_bridge", "selector")
+    rig, _ = start_rig(processes, lockstep=True, calibration_file=str(cal))
+    sel = processes.start("hyd_io_bridge", "selector", param_args({"use_sim_time": True}))
     assert sel.wait_for_output("selector up", 20.0)
     samples = probe.collect(contract.SAMPLE, JointState)
     state = probe.collect(contract.SAFETY_STATE, DiagnosticStatus)
@@ -69,8 +69,34 @@ def test_contract_encoder_zero_valves_and_a_dropped_connection(processes, probe,
     probe.spin_for(1.0)
     assert len(samples) == n, "a sample was published while the rig was gone"
     # the rig comes back: the bridge reconnects by itself, the all-stop stays until reset
-    processes.start("hyd_io_bridge", "virtual_rig", param_args({"io.modbus.port": PORT}))
+    processes.start("hyd_io_bridge", "virtual_rig", param_args({"io.modbus.port": PORT,
+                                                                 "lockstep": True}))
     probe.spin_until(lambda: len(samples) > n + 200, 20.0, "samples after the reconnect")
     assert diagnostics.values_of(state[-1])["stopped"] == "True"
     assert probe.call(Trigger, contract.SELECTOR_RESET_SERVICE, Trigger.Request()).success
     probe.spin_until(lambda: diagnostics.values_of(state[-1])["stopped"] == "False", 5.0, "the reset")
+
+
+def test_real_time_bridge_never_publishes_a_frozen_rig_as_fresh(processes, probe):
+    """Real time: the bridge polls at 1 kHz; when the rig stops answering (its process frozen),
+    no sample goes out and an all-stop is requested; when it answers again, samples resume."""
+    import os
+    import signal
+    from std_msgs.msg import String
+    rig, _ = start_rig(processes, lockstep=False)
+    samples = probe.collect(contract.SAMPLE, JointState)
+    stops = probe.collect(contract.ALL_STOP_REQUEST, String)
+    probe.spin_until(lambda: len(samples) > 300, 20.0, "samples in real time")
+    stamps = [messages.ns_from_time(m.header.stamp) for m in samples[-200:]]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))      # every sample newer than the last
+    os.kill(rig.proc.pid, signal.SIGSTOP)
+    try:
+        probe.spin_until(lambda: stops, 5.0, "an all-stop request from the bridge")
+        assert "connection lost" in stops[-1].data or "stale" in stops[-1].data
+        probe.spin_for(0.3)
+        n = len(samples)
+        probe.spin_for(1.0)
+        assert len(samples) == n, "samples were published while the rig was frozen"
+    finally:
+        os.kill(rig.proc.pid, signal.SIGCONT)
+    probe.spin_until(lambda: len(samples) > n + 200, 20.0, "samples after the rig answered again")

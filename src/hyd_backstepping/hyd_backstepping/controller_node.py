@@ -121,6 +121,7 @@ class ControllerNode(Node):
         self._last_stamp: int | None = None
         self._last_arrival: int | None = None  # node-clock time the last sample arrived [ns]
         self._last_sent: tuple[int, float] | None = None  # (stamp, u) of the last command
+        self._last_sample = None  # a re-sent sample equals it; a restarted rig's sample does not
         self._fault = "no sample yet"
         self._fault_count = 0
         self._run_faults = 0  # faults since the last trajectory start
@@ -173,13 +174,18 @@ class ControllerNode(Node):
             return
         self._last_arrival = self.get_clock().now().nanoseconds
         if self._last_stamp is not None:
-            if s.stamp_ns == self._last_stamp:
+            if s.stamp_ns == self._last_stamp and s == self._last_sample:
                 # a re-sent sample (lockstep: the answer may have been lost): answer it again,
                 # the same way, without running the law twice
                 if self._last_sent is not None and self._last_sent[0] == s.stamp_ns:
                     self.pub_u.publish(messages.pump_voltage_msg(self._last_sent[1], s.stamp_ns))
+                else:
+                    self.get_logger().warning(
+                        f"sample {s.stamp_ns} again, not answered yet (pending: "
+                        f"{self._pending is not None})", throttle_duration_sec=1.0)
                 return
-            if s.stamp_ns < self._last_stamp or (s.stamp_ns - self._last_stamp) % self.period_ns:
+            if (s.stamp_ns <= self._last_stamp  # back, or the same stamp with other readings
+                    or (s.stamp_ns - self._last_stamp) % self.period_ns):
                 # the rig's clock restarted or changed phase (a simulator reset): the references
                 # held for the old clock are worthless, the observers start again
                 self.get_logger().info("sample clock restarted (simulator reset): observers restart")
@@ -187,6 +193,7 @@ class ControllerNode(Node):
                 self.refs.keep_clock(s.stamp_ns, self.period_ns, RESTART_HORIZON_NS)
                 self._pending = None
         self._last_stamp = s.stamp_ns
+        self._last_sample = s
         age = self.get_clock().now().nanoseconds - s.stamp_ns
         if age > self.params["stale_after_s"] * 1e9:
             self._safe(s.stamp_ns, f"stale sample ({age * 1e-6:.1f} ms old)")

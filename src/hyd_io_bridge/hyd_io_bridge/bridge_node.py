@@ -249,6 +249,10 @@ class BridgeNode(Node):
                     self._u = self._answers[stamp]  # the answer to this sample, not a later one
             if not answered:
                 self._stats["resends"] += 1
+                self.get_logger().warning(
+                    f"lockstep: no answer to the sample of step {inp.step} within {resend:g} s: "
+                    f"sending it again (answers held for stamps {list(self._answers)[-3:]})",
+                    throttle_duration_sec=1.0)
                 inp = self._exchange(link, None)  # send it again (or the rig was reset meanwhile)
                 continue
             inp = self._exchange(link, self._outputs(inp.step))
