@@ -36,6 +36,7 @@ io_bridge:
     rate_hz: 1000.0           # Hz, poll rate in real time (read-only)
     lockstep: false           # step the virtual rig one period per command (read-only)
     lockstep_resend_s: 0.2    # s, lockstep: publish the current sample again if unanswered
+    lockstep_timeout_s: 5.0   # s, lockstep: a transaction unanswered this long = link lost (read-only)
     stale_polls: 20           # real time: this many polls with an unchanged step counter = stale input
     encoder_offset: 0.1234    # m, raw encoder reading at x = 0 (Task 4); /hyd/io/zero_encoder sets it
     calibration_file: ""      # YAML file the encoder offset is stored in ('' = not stored)

@@ -93,3 +93,16 @@ def test_bad_parameters_are_refused_with_a_reason(graph, probe):
     assert res[0].successful
     reply = probe.call(Trigger, contract.REFERENCE_START_SERVICE, Trigger.Request())
     assert not reply.success and "move it there first" in reply.message
+
+
+def test_trajectory_change_while_running_is_refused_until_stopped(graph, probe):
+    group, session = graph
+    long_run = TRAJ["poly-100mm-20s"]
+    session.start_trajectory(long_run)
+    # accepting the change and running the old trajectory on would make the parameter lie
+    res = probe.set_parameters("reference", {"trajectory": "sine-2mm-0.5Hz"})
+    assert not res[0].successful and contract.REFERENCE_STOP_SERVICE in res[0].reason
+    assert probe.get_parameters("reference", ["trajectory"]) == {"trajectory": long_run.name}
+    session.stop_trajectory()
+    res = probe.set_parameters("reference", {"trajectory": "sine-2mm-0.5Hz"})
+    assert res[0].successful, res[0].reason

@@ -100,3 +100,15 @@ def test_real_time_bridge_never_publishes_a_frozen_rig_as_fresh(processes, probe
     finally:
         os.kill(rig.proc.pid, signal.SIGCONT)
     probe.spin_until(lambda: len(samples) > n + 200, 20.0, "samples after the rig answered again")
+
+
+def test_a_virtual_rig_whose_server_cannot_run_ends_with_the_reason(processes):
+    """Port taken: the second rig must not stay up looking alive without its I/O."""
+    first = processes.start("hyd_io_bridge", "virtual_rig", param_args({"io.modbus.port": PORT + 50}))
+    assert first.wait_for_output("virtual rig serving", 20.0), first.output()
+    second = processes.start("hyd_io_bridge", "virtual_rig",
+                             param_args({"io.modbus.port": PORT + 50}), name="virtual_rig_2")
+    code = second.wait(20.0)
+    assert code == 2, second.output()
+    assert "Modbus server failed" in second.output()
+    assert first.running()

@@ -107,6 +107,7 @@ class RigSession:
         self._sel_params = AsyncParameterClient(n, SELECTOR_NODE)
         self._reset = n.create_client(Trigger, contract.SIM_RESET_SERVICE)
         self._start = n.create_client(Trigger, contract.REFERENCE_START_SERVICE)
+        self._stop = n.create_client(Trigger, contract.REFERENCE_STOP_SERVICE)
         self._sel_reset = n.create_client(Trigger, contract.SELECTOR_RESET_SERVICE)
         self._sel_mode = n.create_client(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=WORKING_MODE))
         self.safety: dict[str, str] = {}
@@ -194,13 +195,16 @@ class RigSession:
         self.spin_until(lambda: self.safety.get("mode") == str(WORKING_MODE)
                         and self.safety.get("stopped") == "False", 10.0, "mode 1 on the selector")
 
-    def run_trajectory(self, traj: Trajectory, timeout: float = 600.0,
-                       gain_change: Optional[tuple[float, dict]] = None) -> TrajectoryResult:
-        """Reset the rig to rest at the trajectory's start, run it, return its figures.
-
-        `gain_change` = (t [s], {param: value}) sets controller parameters mid-run."""
+    def start_trajectory(self, traj: Trajectory) -> int:
+        """Reset the rig to rest at the trajectory's start and start it (recording from then on);
+        returns the run's start stamp [ns]. A trajectory still running (an earlier run that ended
+        early) is stopped first."""
         name = traj.name
-        wall0 = time.monotonic()
+        if self.rec.status is not None and self.rec.status.state == RUNNING:
+            reply = self._call(self._stop, contract.REFERENCE_STOP_SERVICE, 30.0)
+            if not reply.success:
+                raise SessionError(f"reference refused to stop {self.rec.status.trajectory}: "
+                                   f"{reply.message}")
         self._set(self._sim_params, SIM_NODE, {"initial.x": float(traj.start),
                                               "initial.p_l": float(self._load),
                                               "initial.pattern": self._pattern}, 30.0)
@@ -223,7 +227,25 @@ class RigSession:
         self.rec.recording = True
         self.spin_until(lambda: self.rec.status is not None and self.rec.status.trajectory == name
                         and self.rec.status.state in (RUNNING, DONE), 30.0, f"{name} to start")
-        start_ns = self.rec.status.start_ns
+        return self.rec.status.start_ns
+
+    def stop_trajectory(self) -> None:
+        """Stop the running trajectory (the reference holds its present position)."""
+        reply = self._call(self._stop, contract.REFERENCE_STOP_SERVICE, 30.0)
+        if not reply.success:
+            raise SessionError(f"reference refused to stop: {reply.message}")
+        self.spin_until(lambda: self.rec.status is not None and self.rec.status.state != RUNNING,
+                        10.0, "the reference to stop")
+        self.rec.recording = False
+
+    def run_trajectory(self, traj: Trajectory, timeout: float = 600.0,
+                       gain_change: Optional[tuple[float, dict]] = None) -> TrajectoryResult:
+        """Reset the rig to rest at the trajectory's start, run it, return its figures.
+
+        `gain_change` = (t [s], {param: value}) sets controller parameters mid-run."""
+        name = traj.name
+        wall0 = time.monotonic()
+        start_ns = self.start_trajectory(traj)
         end_ns = start_ns + int(round(traj.duration * 1e9))
         pending = gain_change
 

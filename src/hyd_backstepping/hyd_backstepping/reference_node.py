@@ -27,7 +27,7 @@ from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
 from hyd_plant_sim.model_params import model_param_defs
 from hyd_plant_sim.rig_params import from_mapping
 
-from .reference_generator import ReferenceGenerator
+from .reference_generator import RUNNING, ReferenceGenerator
 from .trajectories import Limits, TrajectoryError, load_trajectory_file
 
 NODE_NAME = "reference"
@@ -98,6 +98,11 @@ class ReferenceNode(Node):
         gen = getattr(self, "gen", None)
         if gen is None:
             return ""
+        if (gen.state == RUNNING and gen.selected is not None
+                and v["trajectory"] != gen.selected.name):
+            # refused, not accepted-and-ignored: the parameter must say what will run next
+            return (f"trajectory: {gen.selected.name} is running; call "
+                    f"{contract.REFERENCE_STOP_SERVICE} first")
         saved = gen.limits
         gen.limits = self._limits(v)
         try:

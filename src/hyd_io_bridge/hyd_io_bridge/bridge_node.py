@@ -14,7 +14,8 @@ which register_map.py converts to SI at this edge (Table 11 gains, encoder offse
 - Lockstep (against the virtual rig): publishes the sample stamped step x period, waits for the
   pump command answering it, writes it; the rig then steps and the same transaction reads the
   next sample. An unanswered sample is sent again after `lockstep_resend_s`.
-- A lost connection (error, timeout): an all-stop request on /hyd/safety/all_stop_request, no
+- A lost connection (error, timeout -- `io.modbus.timeout_s` in real time, `lockstep_timeout_s`
+  in lockstep): an all-stop request on /hyd/safety/all_stop_request, no
   samples, and reconnection with a delay doubling from reconnect.min_s to reconnect.max_s.
 - /hyd/io/zero_encoder (std_srvs/Trigger): the present position becomes x = 0; the offset is set
   as parameter `encoder_offset` and, if `calibration_file` is set, stored there (Task 4).
@@ -31,6 +32,7 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
+from rclpy.task import Future
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import String, UInt8MultiArray
@@ -38,6 +40,7 @@ from std_srvs.srv import Trigger
 
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.node_main import run_node
+from hyd_msgs_util.rig_errors import StartupError
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
 from hyd_msgs_util.sample import MeasuredSample
 from hyd_msgs_util.valve_modes import ALL_STOP_MODE, default_mode_table
@@ -53,6 +56,8 @@ PARAM_DEFS = (
     ParamDef("rate_hz", "poll rate (real time)", "Hz", 1.0, 5000.0, read_only=True),
     ParamDef("lockstep", "step the virtual rig one period per command", read_only=True, kind=bool),
     ParamDef("lockstep_resend_s", "lockstep: send an unanswered sample again after", "s", 0.01, 10.0),
+    ParamDef("lockstep_timeout_s", "lockstep: a transaction not answered within this counts as "
+             "lost (replaces io.modbus.timeout_s)", "s", 0.01, 60.0, read_only=True),
     ParamDef("stale_polls", "real time: polls with an unchanged step counter = stale", "", 2, 100000,
              kind=int),
     ParamDef("encoder_offset", "raw encoder reading at x = 0", "m", -100.0, 100.0),
@@ -66,7 +71,7 @@ class ModbusLink:
     """One Modbus TCP connection: FC23 write-outputs-read-inputs, or a read of the inputs."""
 
     def __init__(self, host: str, port: int, device_id: int, timeout: float, rmap: RegisterMap):
-        from pymodbus.client import ModbusTcpClient
+        from pymodbus.client import ModbusTcpClient  # checked in BridgeNode.__init__
         self.client = ModbusTcpClient(host, port=port, timeout=timeout, retries=0)
         self.device_id, self.rmap = device_id, rmap
 
@@ -97,6 +102,11 @@ class ModbusLink:
 class BridgeNode(Node):
     def __init__(self, **node_options) -> None:
         super().__init__(NODE_NAME, **node_options)
+        try:
+            import pymodbus.client  # noqa: F401 -- fail at start-up, not later in the I/O thread
+        except ImportError as exc:
+            raise StartupError(f"pymodbus is not installed ({exc}): "
+                               "pip install -r config/requirements.txt") from exc
         self.params = ParameterBinder(self, (*io_param_defs(), *PARAM_DEFS), CONFIG_FILES,
                                       validate=_validate, on_change=self._on_change)
         v = self.params.values
@@ -135,7 +145,8 @@ class BridgeNode(Node):
         self._connected = False
         self._last_error = ""
         self._rtt_max = 0.0
-        self._thread = threading.Thread(target=self._run, name="modbus-client", daemon=True)
+        self.done = Future()  # fails if the I/O thread dies: the node then ends with the reason
+        self._thread = threading.Thread(target=self._run_guarded, name="modbus-client", daemon=True)
         self._thread.start()
         timing = "lockstep" if self.lockstep else f"{v['rate_hz']:g} Hz real time"
         self.get_logger().info(
@@ -184,12 +195,22 @@ class BridgeNode(Node):
             return self.rmap.encode_outputs(answer_step, self._u, self._load, self._pattern)
 
     # ------------------------------------------------------------------ the I/O thread
+    def _run_guarded(self) -> None:
+        try:
+            self._run()
+        except BaseException as exc:  # noqa: BLE001 -- a dead I/O thread must not look alive
+            self._lost(f"I/O thread failed: {exc!r}")
+            self.done.set_exception(RuntimeError(f"I/O thread failed: {exc!r}"))
+
     def _run(self) -> None:
         v = self.params.values
         delay = v["reconnect.min_s"]
         while not self._stop.is_set():
+            # lockstep: the virtual rig does not move while an answer is late, so a slow answer
+            # (a loaded machine, a GC pause in the rig process) is no hazard -- a dead link is
+            timeout = v["lockstep_timeout_s"] if self.lockstep else v["io.modbus.timeout_s"]
             link = ModbusLink(v["io.modbus.host"], v["io.modbus.port"], v["io.modbus.device_id"],
-                              v["io.modbus.timeout_s"], self.rmap)
+                              timeout, self.rmap)
             try:
                 if not link.connect():
                     raise ConnectionError("cannot connect")

@@ -18,7 +18,10 @@ import asyncio
 import threading
 from typing import Optional
 
+from rclpy.task import Future
+
 from hyd_msgs_util.node_main import run_node
+from hyd_msgs_util.rig_errors import StartupError
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
 from hyd_msgs_util.sample import MeasuredSample
 from hyd_plant_sim.simulator import RigSimulator
@@ -73,7 +76,9 @@ class VirtualRigNode(SimulatorNode):
         self.lock = threading.Lock()
         self.image = VirtualRigImage(self.sim, self.rmap, self.lockstep_mode)
         self._loop: Optional[asyncio.AbstractEventLoop] = None
-        self._server_error: Optional[BaseException] = None
+        # a server that cannot run (port taken, pymodbus missing) ends the node with the reason:
+        # a virtual rig without its I/O must not look alive
+        self.done = Future()
         self._thread = threading.Thread(target=self._serve, name="modbus-server", daemon=True)
         self._thread.start()
         host, port = self.io["io.modbus.host"], self.io["io.modbus.port"]
@@ -82,8 +87,13 @@ class VirtualRigNode(SimulatorNode):
 
     # --------------------------------------------------------------- Modbus server (own thread)
     def _serve(self) -> None:
-        from pymodbus.server import StartAsyncTcpServer
-        from pymodbus.simulator import DataType, SimData, SimDevice
+        try:
+            from pymodbus.server import StartAsyncTcpServer
+            from pymodbus.simulator import DataType, SimData, SimDevice
+        except ImportError as exc:
+            self.done.set_exception(StartupError(
+                f"pymodbus is not installed ({exc}): pip install -r config/requirements.txt"))
+            return
         size = max(self.rmap.input_address + len(INPUTS), self.rmap.output_address + len(OUTPUTS))
         device = SimDevice(id=self.io["io.modbus.device_id"],
                            simdata=[SimData(0, values=[0] * size, datatype=DataType.REGISTERS)],
@@ -92,8 +102,11 @@ class VirtualRigNode(SimulatorNode):
         try:
             self._loop.run_until_complete(StartAsyncTcpServer(
                 context=device, address=(self.io["io.modbus.host"], self.io["io.modbus.port"])))
-        except BaseException as exc:  # noqa: BLE001 -- reported, the node keeps its ROS side
-            self._server_error = exc
+        except BaseException as exc:  # noqa: BLE001 -- reported through `done`
+            self.done.set_exception(StartupError(f"Modbus server failed: {exc!r}"))
+            return
+        if not self.done.done():  # the server stopped without being asked
+            self.done.set_exception(StartupError("Modbus server stopped"))
 
     async def _action(self, func_code, start_address, address, count, registers, values):
         """pymodbus calls this on every access: a write of the output block applies it (and in
@@ -124,6 +137,8 @@ class VirtualRigNode(SimulatorNode):
             return super()._on_reset(request, response)
 
     def close(self) -> None:
+        if not self.done.done():
+            self.done.set_result(True)  # an asked-for stop: the server ending is no failure
         if self._loop is not None:
             from pymodbus.server import ServerAsyncStop
             try:

@@ -84,7 +84,10 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None,
         executor = make_executor()
         executor.add_node(node)
         # a node that finishes by itself (`done` Future) ends the spin too
-        spin_until_shutdown(executor, getattr(node, "done", None))
+        done = getattr(node, "done", None)
+        spin_until_shutdown(executor, done)
+        if done is not None and done.done() and done.exception() is not None:
+            raise done.exception()  # a node that failed in a thread of its own ends with it
     except (ConfigError, StartupError) as exc:
         print(f"{name}: configuration error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_CONFIG
