@@ -1,6 +1,7 @@
 # Backstepping position controller (hyd_backstepping controller). The model terms f1, f2, g come
 # from rig_model.yaml (model.*). Gains are live: `ros2 param set /backstepping_controller gains.k1 30.0`.
-# How these defaults were found, and their margins: README "Controller tuning".
+# How these defaults were found, and their margins: README "Controller tuning". The loop timing
+# and safe states (rate, stale samples, missing references) are in control_loop.yaml.
 backstepping_controller:
   ros__parameters:
     gains:
@@ -22,11 +23,6 @@ backstepping_controller:
       kf4: 150.0
       kf5: 150.0
     gain_ramp_s: 0.2          # s, a gain change ramps in over this time (no jump in u)
-    rate_hz: 1000.0           # Hz, control rate = sample rate (read-only)
-    stale_after_s: 0.1        # s, a sample older than this, or none for this long: 0 V + fault
-    reference_timeout_s: 0.005    # s, a sample waits this long for its reference
-    reference_max_age_s: 0.05     # s, then the nearest reference may be carried this far by its derivatives
-                                  # (3rd-order Taylor: < 0.2 um over 50 ms on the test set)
     observer:
       velocity_source: force  # force: v from the measured force balance, corrected by the encoder;
                               # derivative: eq. (50)-(51) on the encoder (the manual's way; ~1 mm errors)

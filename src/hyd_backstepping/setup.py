@@ -22,6 +22,8 @@ setup(
             "reference = hyd_backstepping.reference_node:main",
             "main_job = hyd_backstepping.main_job:main",
             "composed = hyd_backstepping.composed:main",
+            "pid_controller = hyd_backstepping.pid_node:main",
+            "identification = hyd_backstepping.identification_node:main",
         ],
     },
 )

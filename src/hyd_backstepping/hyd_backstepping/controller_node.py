@@ -44,7 +44,7 @@ REFERENCE_WAIT_WALL_S = 0.3
 the selector's wall watchdog, so a missing reference ends in this node's 0 V, not in an all-stop."""
 RESTART_HORIZON_NS = 1_000_000_000
 """After a clock restart, references up to this far ahead of the new clock are kept."""
-CONFIG_FILES = ("rig_model.yaml", "controller.yaml")
+CONFIG_FILES = ("rig_model.yaml", "control_loop.yaml", "controller.yaml")
 
 _GAIN_DOC = {
     "k1": ("position error gain", "1/s", 1e-3, 1e4), "k2": ("velocity error gain", "1/s", 1e-3, 1e6),
@@ -60,15 +60,20 @@ GAIN_DEFS = tuple(
              1e-30, 1e30)
     for n in GAIN_NAMES)
 
-PARAM_DEFS = (
-    *GAIN_DEFS,
-    ParamDef("gain_ramp_s", "gain changes ramp in over this time", "s", 0.0, 10.0),
+COMMON_DEFS = (
     ParamDef("rate_hz", "control rate (= sample rate)", "Hz", 10.0, 10000.0, read_only=True),
     ParamDef("stale_after_s", "a sample older than this, or none for this long: 0 V and a fault",
              "s", 1e-3, 10.0),
     ParamDef("reference_timeout_s", "how long a sample waits for its reference", "s", 1e-4, 1.0),
     ParamDef("reference_max_age_s", "carry the last reference forward at most this far", "s",
              0.0, 0.1),
+)
+"""Parameters every tracking controller node has (the safe-state machinery; control_loop.yaml)."""
+
+PARAM_DEFS = (
+    *GAIN_DEFS,
+    ParamDef("gain_ramp_s", "gain changes ramp in over this time", "s", 0.0, 10.0),
+    *COMMON_DEFS,
     ParamDef("observer.velocity_source", "velocity estimate", read_only=True, kind=str,
              choices=VELOCITY_SOURCES),
     ParamDef("observer.bandwidth", "motion observer position pole", "rad/s", 0.1, 500.0, read_only=True),
@@ -86,21 +91,23 @@ PARAM_DEFS = (
 
 
 class ControllerNode(Node):
+    """The tracking-controller shell: samples paired with references, safe states, diagnostics.
+    Subclasses (the PID baseline) replace the law through the class attributes and `_make_law`."""
+
+    NODE_NAME = NODE_NAME
+    PARAM_DEFS: tuple = ()      # set below: model parameters + PARAM_DEFS
+    CONFIG_FILES = CONFIG_FILES
+    LABEL = "position control"
+
     def __init__(self, **node_options) -> None:
         # node_options (e.g. cli_args, parameter_overrides) let the composed runner configure
         # this node apart from others in the same process
-        super().__init__(NODE_NAME, **node_options)
-        self.params = ParameterBinder(self, (*model_param_defs(), *PARAM_DEFS), CONFIG_FILES,
-                                      validate=_validate, on_change=self._on_change)
+        super().__init__(self.NODE_NAME, **node_options)
+        self.params = ParameterBinder(self, self.PARAM_DEFS, self.CONFIG_FILES,
+                                      validate=self._validate, on_change=self._on_change)
         v = self.params.values
-        self.prm = from_mapping(v)
         self.period_ns = int(round(1e9 / v["rate_hz"]))
-        obs = ObserverSettings(
-            velocity_source=v["observer.velocity_source"], bandwidth=v["observer.bandwidth"],
-            bias_bandwidth=v["observer.bias_bandwidth"], derivative_k=v["observer.derivative_k"],
-            alpha_noise=v["observer.alpha_noise"], input_noise=v["observer.input_noise"],
-            p_b_source=v["observer.p_b_source"])
-        self.ctrl = BacksteppingController(self.prm, gains_from_mapping(v), self.period_ns * 1e-9, obs)
+        self.ctrl = self._make_law(v)
         self.refs = ReferenceBuffer()
         self.stats = TrackingStats()
         self.pub_u = self.create_publisher(JointState, contract.CONTROL_COMMAND.name,
@@ -131,9 +138,28 @@ class ControllerNode(Node):
         self._commands = 0
         self._trajectory = ""
         self._run: tuple[str, int] = ("", -1)
-        self.get_logger().info(f"backstepping controller up: {v['rate_hz']:g} Hz, velocity from "
-                               f"{obs.velocity_source}, k1={v['gains.k1']:g} k2={v['gains.k2']:g} "
-                               f"k3={v['gains.k3']:g}")
+        self.get_logger().info(self._describe(v))
+
+    # ------------------------------------------------------------------ the law (subclasses)
+    def _make_law(self, v: Mapping[str, Any]):
+        self.prm = from_mapping(v)
+        obs = ObserverSettings(
+            velocity_source=v["observer.velocity_source"], bandwidth=v["observer.bandwidth"],
+            bias_bandwidth=v["observer.bias_bandwidth"], derivative_k=v["observer.derivative_k"],
+            alpha_noise=v["observer.alpha_noise"], input_noise=v["observer.input_noise"],
+            p_b_source=v["observer.p_b_source"])
+        return BacksteppingController(self.prm, gains_from_mapping(v), self.period_ns * 1e-9, obs)
+
+    def _describe(self, v: Mapping[str, Any]) -> str:
+        return (f"backstepping controller up: {v['rate_hz']:g} Hz, velocity from "
+                f"{v['observer.velocity_source']}, k1={v['gains.k1']:g} k2={v['gains.k2']:g} "
+                f"k3={v['gains.k3']:g}")
+
+    def _gain_values(self) -> dict[str, float]:
+        return {f"gain_{n}": getattr(self.ctrl.gains, n) for n in ("k1", "k2", "k3", "k4", "k5")}
+
+    def _validate(self, v: Mapping[str, Any]) -> str:
+        return _validate(v)
 
     # ------------------------------------------------------------------ parameters
     def _on_change(self, changed: dict[str, Any]) -> None:
@@ -280,11 +306,14 @@ class ControllerNode(Node):
             "error_samples": self.stats.n, "u_max_v": self.stats.max_u,
             "saturated_samples": self._saturated, "references_extrapolated": self._extrapolated,
             "commands": self._commands, "bad_inputs": self._bad_inputs,
-            **{f"gain_{n}": getattr(self.ctrl.gains, n) for n in ("k1", "k2", "k3", "k4", "k5")},
+            **self._gain_values(),
         }
         self.pub_diag.publish(diagnostics.array(
             self.get_clock().now().to_msg(),
-            diagnostics.status(f"{NODE_NAME}: position control", level, message, values)))
+            diagnostics.status(f"{self.NODE_NAME}: {self.LABEL}", level, message, values)))
+
+
+ControllerNode.PARAM_DEFS = (*model_param_defs(), *PARAM_DEFS)
 
 
 def _validate(v: Mapping[str, Any]) -> str:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 from rclpy.node import Node
@@ -86,7 +86,10 @@ class _Recorder:
 class RigSession:
     """Operator-side access to a running graph (simulator, reference, controller)."""
 
-    def __init__(self, name: str = "rig_session"):
+    def __init__(self, name: str = "rig_session", controller: str = CONTROLLER_NODE):
+        """`controller`: the node name of the position controller in the graph (the backstepping
+        controller, or the PID baseline `pid_controller`)."""
+        self.controller = controller
         self.node = Node(name)
         self.executor = make_executor()
         self.executor.add_node(self.node)
@@ -154,7 +157,7 @@ class RigSession:
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:  # taken also when not recording: wait_for_graph looks for it
-            if st.name.startswith(CONTROLLER_NODE):
+            if st.name.startswith(self.controller + ":"):
                 self.rec.controller = diagnostics.values_of(st)
                 self.rec.controller_stamp = messages.ns_from_time(msg.header.stamp)
 
@@ -170,10 +173,44 @@ class RigSession:
         (parameter services up, a first controller report): a run must not start without them."""
         for client, node in ((self._sim_params, SIM_NODE), (self._sel_params, SELECTOR_NODE),
                              (self._ref_params, REFERENCE_NODE),
-                             (AsyncParameterClient(self.node, CONTROLLER_NODE), CONTROLLER_NODE)):
+                             (AsyncParameterClient(self.node, self.controller), self.controller)):
             self.spin_until(client.services_are_ready, timeout, f"{node} to come up")
         self.spin_until(lambda: bool(self.rec.controller), timeout, "a controller report")
         self.spin_until(lambda: bool(self.safety), timeout, "the selector's safety state")
+
+    def wait_for_nodes(self, nodes: Sequence[str], timeout: float = 60.0) -> None:
+        """Until these nodes' parameter services answer, and the selector's safety state is in."""
+        for node in nodes:
+            client = AsyncParameterClient(self.node, node)
+            self.spin_until(client.services_are_ready, timeout, f"{node} to come up")
+        self.spin_until(lambda: bool(self.safety), timeout, "the selector's safety state")
+
+    def run_identification(self, timeout: float = 900.0, progress=print) -> dict:
+        """Start the relay identification sweep and wait for its result (the parsed YAML of
+        /hyd/identification/result); `progress(text)` sees every progress message. SessionError if
+        it cannot start; an aborted sweep returns its result with state 'aborted'."""
+        import yaml
+        from . import identification_node as ident
+        got: dict = {}
+        seen: list[str] = []
+        sub_r = self.node.create_subscription(String, ident.RESULT_TOPIC,
+                                              lambda m: got.__setitem__("text", m.data), ident.LATCHED)
+        sub_p = self.node.create_subscription(
+            String, ident.PROGRESS_TOPIC, lambda m: (seen.append(m.data), progress(m.data)),
+            ident.LATCHED)
+        start = self.node.create_client(Trigger, ident.START_SERVICE)
+        try:
+            self._pause(0.2)  # a latched result of an earlier sweep arrives first: drop it
+            got.clear()
+            reply = self._call(start, ident.START_SERVICE, 30.0)
+            if not reply.success:
+                raise SessionError(f"identification refused to start: {reply.message}")
+            self.spin_until(lambda: "text" in got, timeout, "the identification result")
+            return yaml.safe_load(got["text"])
+        finally:
+            self.node.destroy_subscription(sub_r)
+            self.node.destroy_subscription(sub_p)
+            self.node.destroy_client(start)
 
     def prepare_rig(self, load_pressure: float) -> None:
         """Load pressure on the selector, any start-up all-stop reset, mode 1 (working cylinder
@@ -253,7 +290,7 @@ class RigSession:
             nonlocal pending
             newest = self.rec.newest
             if pending is not None and newest >= start_ns + pending[0] * 1e9:
-                self._set(AsyncParameterClient(self.node, CONTROLLER_NODE), CONTROLLER_NODE,
+                self._set(AsyncParameterClient(self.node, self.controller), self.controller,
                           pending[1], 30.0)
                 pending = None
             if self.safety.get("stopped") == "True":

@@ -34,12 +34,24 @@ def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+CONTROLLERS = {"backstepping": "controller", "pid": "pid_controller",
+               "identification": "identification"}
+"""--controller choices -> hyd_backstepping executables (one runs at a time: all of them
+publish /hyd/control/pump_voltage)."""
+
+
 def start_graph(group: ProcessGroup, lockstep: bool, composed: bool = False,
-                virtual_rig: bool = False) -> None:
+                virtual_rig: bool = False, controller: str = "backstepping",
+                controller_params: Optional[dict] = None) -> None:
     """Simulator, selector, reference and controller: the controller's command reaches the pump
     only through the selector. Separate processes, or (`composed`) one process and executor.
     `virtual_rig`: the plant behind a Modbus TCP server and the I/O bridge in front of it, in place
-    of the simulator's DDS topics -- the path a real rig takes."""
+    of the simulator's DDS topics -- the path a real rig takes. `controller`: a key of
+    CONTROLLERS (the relay identification needs no reference node)."""
+    if controller not in CONTROLLERS:
+        raise LaunchError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
+    if composed and controller != "backstepping":
+        raise LaunchError("the composed graph runs the backstepping controller only")
     if composed:
         group.start("hyd_backstepping", "composed", args=["--lockstep"] if lockstep else [])
         return
@@ -50,8 +62,16 @@ def start_graph(group: ProcessGroup, lockstep: bool, composed: bool = False,
     else:
         group.start("hyd_plant_sim", "simulator", param_args({"lockstep": lockstep}))
     group.start("hyd_io_bridge", "selector", sim_time)
-    group.start("hyd_backstepping", "reference", sim_time)
-    group.start("hyd_backstepping", "controller", sim_time)
+    if controller != "identification":
+        group.start("hyd_backstepping", "reference", sim_time)
+    start_controller(group, lockstep, controller, controller_params)
+
+
+def start_controller(group: ProcessGroup, lockstep: bool, controller: str,
+                     params: Optional[dict] = None):
+    """Start one controller process (a key of CONTROLLERS) with `params` overriding its defaults."""
+    return group.start("hyd_backstepping", CONTROLLERS[controller],
+                       param_args({"use_sim_time": lockstep, **(params or {})}))
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -91,9 +91,18 @@ SAFETY_STATE = Topic("/hyd/safety/state", "diagnostic_msgs/msg/DiagnosticStatus"
                      "level ERROR while an all-stop is latched; message = its cause; values: mode, "
                      "manual, stopped, returning", "selector")
 
+IDENTIFICATION_PROGRESS = Topic("/hyd/identification/progress", "std_msgs/msg/String", LATCHED_QOS,
+                                "data: 'position i of N (x mm): move|rest|relay, k cycles', "
+                                "'done: ...' or 'aborted at position i of N: <reason>'",
+                                "relay identification")
+IDENTIFICATION_RESULT = Topic("/hyd/identification/result", "std_msgs/msg/String", LATCHED_QOS,
+                              "data: the sweep's result as YAML (the same as its result.yaml)",
+                              "relay identification")
+
 TOPICS: tuple[Topic, ...] = (SAMPLE, PUMP_VOLTAGE, CONTROL_COMMAND, REFERENCE, REFERENCE_STATUS,
                              VALVES, LOAD_PRESSURE, MANUAL_COMMAND, MODE_REQUEST, ALL_STOP_REQUEST,
-                             SAFETY_STATE, GROUND_TRUTH, CLOCK, DIAGNOSTICS)
+                             SAFETY_STATE, GROUND_TRUTH, CLOCK, DIAGNOSTICS,
+                             IDENTIFICATION_PROGRESS, IDENTIFICATION_RESULT)
 
 SIM_RESET_SERVICE = "/hyd/sim/reset"
 """std_srvs/srv/Trigger: restore the simulator's initial state (time restarts at 0)."""
@@ -111,6 +120,13 @@ SELECTOR_MANUAL_SERVICE = "/hyd/selector/manual"
 """std_srvs/srv/SetBool: manual override on (true) / off (false, bumpless or refused)."""
 SELECTOR_MODE_SERVICE = "/hyd/selector/set_mode_{n}"
 """std_srvs/srv/Trigger, one per mode n = 1..5 (the panel's mode buttons)."""
+IDENTIFICATION_START_SERVICE = "/hyd/identification/start"
+"""std_srvs/srv/Trigger: start the relay identification sweep at the next sample."""
+IDENTIFICATION_ABORT_SERVICE = "/hyd/identification/abort"
+"""std_srvs/srv/Trigger: abort the sweep (0 V from the next sample on)."""
+PID_LOAD_TUNING_SERVICE = "/hyd/pid/load_tuning"
+"""std_srvs/srv/Trigger: the PID takes its Ziegler-Nichols gains from its tuning.* parameters."""
+
 SELECTOR_RETURN_SERVICE = "/hyd/selector/return_to_start"
 """std_srvs/srv/Trigger: run the cylinder back with mode 3 and stop at the start position."""
 

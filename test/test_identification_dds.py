@@ -1,0 +1,164 @@
+"""Relay identification and the PID baseline over real DDS between real processes (issue 5):
+simulator in lockstep with realistic sensors, selector, identification node; then the reference
+node and the PID controller tuned from the identification's result file.
+
+Acceptance: identification converges at every default position; T_crit and A_osc within 3 % of
+the limit cycle on the simulator's true position in the same run; R_crit, xi, omega_crit follow
+by eq. (7.1)-(7.3); the fits are returned; an all-stop stops a sweep within one period; the
+Z-N PID is stable on the test set."""
+import os
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from hyd_backstepping import identification_node as ident
+from hyd_backstepping.experiment import RigSession
+from hyd_backstepping.limit_cycle import limit_cycle_from_signal
+from hyd_backstepping.main_job import LOAD_PRESSURE, start_controller, start_graph
+from hyd_backstepping.relay import critical_frequency, critical_gain, damping_ratio
+from hyd_backstepping.trajectories import load_trajectory_file
+from hyd_msgs_util import contract, messages
+from hyd_msgs_util.config_files import config_path, load_yaml, read_defaults
+from hyd_msgs_util.launcher import ProcessGroup
+
+TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
+TEST_SET = load_yaml(config_path("trajectories.yaml"))["test_set"]
+DEFAULTS = read_defaults(ident.NODE_NAME, ["identification.yaml"])
+PERIOD_NS = 1_000_000
+
+
+@pytest.fixture(scope="module")
+def rig(ros, tmp_path_factory):
+    out = tmp_path_factory.mktemp("identification")
+    # IDENT_ECHO=<file>: the nodes' output goes there (for looking into a failure)
+    echo = open(os.environ["IDENT_ECHO"], "w") if os.environ.get("IDENT_ECHO") else None
+    group = ProcessGroup(env=dict(os.environ), echo=echo)
+    start_graph(group, lockstep=True, controller="identification",
+                controller_params={"output_dir": str(out)})
+    session = RigSession("identification_session")
+    try:
+        session.wait_for_nodes(["plant_sim", "selector", ident.NODE_NAME])
+        session.prepare_rig(LOAD_PRESSURE)
+        yield group, session, out
+    finally:
+        session.close()
+        group.stop_all()
+
+
+def test_sweep_converges_everywhere_and_matches_the_true_limit_cycle(rig):
+    group, session, out = rig
+    session.rec.recording = True        # the simulator's true position, every sample
+    try:
+        result = session.run_identification(progress=lambda text: None)
+    finally:
+        session.rec.recording = False
+    assert result["state"] == "done", result["reason"]
+    positions = result["positions"]
+    assert [p["position_m"] for p in positions] == pytest.approx(DEFAULTS["positions"])
+    stamps = np.array(sorted(session.rec.truth))
+    x_true = np.array([session.rec.truth[s] for s in stamps])
+    t = stamps * 1e-9
+    assert np.all(np.diff(stamps) == PERIOD_NS)   # no true sample missed
+    print(f"\nidentification: {len(positions)} positions, {result['rig_time_s']:.1f} s rig time")
+    for p in positions:
+        t0, t1 = p["window_s"]
+        window = (t >= t0 - 1e-6) & (t < t1 - 1e-6)
+        true = limit_cycle_from_signal(t[window], x_true[window])
+        dT = p["t_crit_s"] / true.period - 1
+        dA = p["a_osc_m"] / true.amplitude - 1
+        print(f"  x {p['position_m'] * 1e3:5.1f} mm: T_crit {p['t_crit_s'] * 1e3:7.2f} ms "
+              f"(true {true.period * 1e3:7.2f}, {dT * 100:+.2f} %), A_osc {p['a_osc_m'] * 1e6:6.1f} um "
+              f"(true {true.amplitude * 1e6:6.1f}, {dA * 100:+.2f} %), {p['cycles']} cycles, "
+              f"omega_crit {p['omega_crit_rad_s']:.1f} rad/s, 2pi/T {p['omega_osc_rad_s']:.1f}, "
+              f"xi {p['xi']:.3f}")
+        assert abs(dT) < 0.03 and abs(dA) < 0.03, p
+        # R_crit, xi and omega_crit follow from T_crit and A_osc by eq. (7.1)-(7.3)
+        r = critical_gain(result["settings"]["relay_amplitude_v"], p["a_osc_m"],
+                          result["settings"]["relay_hysteresis_m"])
+        assert p["r_crit_v_per_m"] == pytest.approx(r, rel=1e-12)
+        xi = damping_ratio(r * DEFAULTS["damping_position_unit"], p["t_crit_s"])
+        assert p["xi"] == pytest.approx(xi, rel=1e-12)
+        assert p["omega_crit_rad_s"] == pytest.approx(critical_frequency(p["t_crit_s"], xi), rel=1e-12)
+        assert p["ziegler_nichols"]["PID"]["kp_v_per_m"] == pytest.approx(0.6 * r)
+    fits = result["fits"]
+    assert len(fits["omega_crit_vs_x"]) == 3 and len(fits["xi_vs_x"]) == 4
+    # the same result as a file, with its plot
+    assert yaml.safe_load((out / "result.yaml").read_text()) == result
+    assert (out / "result.png").stat().st_size > 10_000
+    shutil.copy(out / "result.yaml", out / "full_sweep.yaml")  # the next sweep overwrites it
+
+
+def test_all_stop_during_a_sweep_stops_it_within_one_period(rig, probe):
+    group, session, out = rig
+    session.ensure_running()
+    deep = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE)
+    cmd, act = {}, {}
+    probe.node.create_subscription(
+        JointState, contract.CONTROL_COMMAND.name,
+        lambda m: cmd.__setitem__(messages.ns_from_time(m.header.stamp), m.position[0]), deep)
+    probe.node.create_subscription(
+        JointState, contract.PUMP_VOLTAGE.name,
+        lambda m: act.__setitem__(messages.ns_from_time(m.header.stamp), m.position[0]), deep)
+    progress, results = [], []
+    probe.node.create_subscription(String, ident.PROGRESS_TOPIC, lambda m: progress.append(m.data),
+                                   ident.LATCHED)
+    # positions are a live parameter: a short sweep starting where the last one ended
+    res = probe.set_parameters(ident.NODE_NAME, {"positions": [0.45, 0.40]})
+    assert res[0].successful, res[0].reason
+    res = probe.set_parameters(ident.NODE_NAME, {"positions": [0.45, 0.9]})
+    assert not res[0].successful and "stroke" in res[0].reason
+    probe.spin_for(0.3)
+    probe.node.create_subscription(String, ident.RESULT_TOPIC, lambda m: results.append(m.data),
+                                   ident.LATCHED)
+    probe.spin_for(0.3)
+    results.clear()   # the latched result of the first sweep
+    assert probe.call(Trigger, ident.START_SERVICE, Trigger.Request()).success
+    probe.spin_until(lambda: progress and "relay" in progress[-1], 60.0, "the relay phase")
+    probe.spin_for(0.2)
+    reply = probe.call(Trigger, contract.SELECTOR_ALL_STOP_SERVICE, Trigger.Request())
+    assert reply.success, reply.message
+    probe.spin_until(lambda: results, 30.0, "the aborted sweep's result")
+    probe.spin_for(1.0)
+    result = yaml.safe_load(results[-1])
+    assert result["state"] == "aborted" and "all-stop" in result["reason"], result["reason"]
+    overridden = sorted(s for s in act if act[s] == 0.0 and cmd.get(s, 0.0) != 0.0)
+    assert overridden, "the selector never overrode the relay"
+    t_stop = overridden[0]
+    late = sorted(s for s, u in cmd.items() if s > t_stop + PERIOD_NS and u != 0.0)
+    print(f"\nall-stop at stamp {t_stop}: relay commands after it at "
+          f"{[(s - t_stop) // PERIOD_NS for s in sorted(cmd) if t_stop <= s <= t_stop + 3 * PERIOD_NS and cmd[s] != 0.0]} periods")
+    assert not late, f"relay still commanding {len(late)} samples after the all-stop at {t_stop}"
+    assert max(cmd) > t_stop + 10 * PERIOD_NS   # and the node went on answering (with 0 V)
+
+
+def test_ziegler_nichols_pid_from_the_result_is_stable_on_the_test_set(rig):
+    group, session, out = rig
+    for node in group.nodes:
+        if node.name.startswith("identification"):
+            node.stop()
+    start_controller(group, True, "pid", {"tuning.file": str(out / "full_sweep.yaml"),
+                                          "tuning.kind": "PID", "tuning.position": 0.25})
+    group.start("hyd_backstepping", "reference", ["-p", "use_sim_time:=true"])
+    pid = RigSession("pid_session", controller="pid_controller")
+    try:
+        pid.wait_for_graph()
+        pid.prepare_rig(LOAD_PRESSURE)
+        assert float(pid.rec.controller["gain_kp"]) == pytest.approx(
+            yaml.safe_load((out / "full_sweep.yaml").read_text())["positions"][4]
+            ["ziegler_nichols"]["PID"]["kp_v_per_m"])
+        print()
+        for name in TEST_SET:
+            r = pid.run_trajectory(TRAJ[name])
+            print(f"  Z-N PID: {r.line()}")
+            assert r.faults == 0
+            # stable: the error stays bounded and settles in the final hold
+            assert r.max_error < 0.5e-3, r.line()
+            assert np.abs(r.error[-500:]).max() < 100e-6, r.line()
+    finally:
+        pid.close()
