@@ -24,6 +24,7 @@ setup(
             "composed = hyd_backstepping.composed:main",
             "pid_controller = hyd_backstepping.pid_node:main",
             "identification = hyd_backstepping.identification_node:main",
+            "baseline_job = hyd_backstepping.baseline_job:main",
         ],
     },
 )
