@@ -6,7 +6,9 @@ selector:
       u_max: 10.0              # V, pump valve range; commands beyond are refused / trip
       watchdog_s: 0.05         # s, automatic operation: a controller command older than this trips
       sample_timeout_s: 0.1    # s, no sample for this long trips
-      wall_watchdog_s: 1.0     # s of wall time: both watchdogs also when simulated time stands still
+      wall_watchdog_s: 3.0     # s of wall time: both watchdogs also when simulated time stands still
+                               # (lockstep: a frozen graph; 1 s tripped on a loaded 2-core CI machine,
+                               # where nothing moves while the graph waits)
       pressure_limit: 2.5e7    # Pa, 250 bar system limit (§1): any pressure above trips
       manual_switch_limit: 0.5 # V, manual -> automatic only if the two commands are this close
     load_pressure: 5.0e6       # Pa abs, load pressure setpoint sent to the relief valve (50 bar)

@@ -46,10 +46,17 @@ def probe(ros):
     p.close()
 
 
+def node_echo():
+    """Where started nodes' output goes: HYD_TEST_ECHO=<file> appends it there (for looking
+    into a failure), else it is kept only in memory (NodeProcess.output())."""
+    path = os.environ.get("HYD_TEST_ECHO")
+    return open(path, "a") if path else None
+
+
 @pytest.fixture
 def processes():
     """Node processes started by a test; all stopped (SIGINT, then harder) at its end."""
     from hyd_msgs_util.launcher import ProcessGroup
-    group = ProcessGroup(env=dict(os.environ), echo=None)
+    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
     yield group
     group.stop_all()

@@ -8,6 +8,7 @@ import os
 
 import numpy as np
 import pytest
+from conftest import node_echo
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -26,7 +27,7 @@ REQUIREMENT = 100e-6
 
 @pytest.fixture(scope="module")
 def graph(ros):
-    group = ProcessGroup(env=dict(os.environ), echo=None)
+    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
     start_graph(group, lockstep=True)
     session = RigSession("test_session")
     try:

@@ -11,6 +11,7 @@ import shutil
 
 import numpy as np
 import pytest
+from conftest import node_echo
 import yaml
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -36,9 +37,7 @@ PERIOD_NS = 1_000_000
 @pytest.fixture(scope="module")
 def rig(ros, tmp_path_factory):
     out = tmp_path_factory.mktemp("identification")
-    # IDENT_ECHO=<file>: the nodes' output goes there (for looking into a failure)
-    echo = open(os.environ["IDENT_ECHO"], "w") if os.environ.get("IDENT_ECHO") else None
-    group = ProcessGroup(env=dict(os.environ), echo=echo)
+    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
     start_graph(group, lockstep=True, controller="identification",
                 controller_params={"output_dir": str(out)})
     session = RigSession("identification_session")

@@ -3,7 +3,7 @@ bridge (issue 4): the backstepping test set still within 0.1 mm."""
 import os
 
 import pytest
-from conftest import DOMAIN_ID
+from conftest import DOMAIN_ID, node_echo
 from hyd_backstepping.experiment import RigSession
 from hyd_backstepping.main_job import LOAD_PRESSURE
 from hyd_backstepping.trajectories import load_trajectory_file
@@ -26,7 +26,7 @@ def start_rig(group, lockstep=True, **bridge):
 
 @pytest.fixture(scope="module")
 def modbus_graph(ros):
-    group = ProcessGroup(env=dict(os.environ), echo=None)
+    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
     start_rig(group)
     for pkg, exe in (("hyd_io_bridge", "selector"), ("hyd_backstepping", "reference"),
                      ("hyd_backstepping", "controller")):
@@ -45,6 +45,9 @@ def modbus_graph(ros):
 def test_test_set_through_modbus_within_0_1_mm(modbus_graph, name):
     group, session = modbus_graph
     r = session.run_trajectory(TRAJ[name])
+    if r.max_error >= 100e-6 and os.environ.get("HYD_TEST_PLOTS"):
+        from hyd_backstepping.experiment import plot_result
+        plot_result(r, os.path.join(os.environ["HYD_TEST_PLOTS"], f"modbus-{name}.png"))
     assert r.max_error < 100e-6, r.line()
     assert r.max_u <= 10.0 and r.faults == 0, r.line()
     assert all(n.running() for n in group.nodes)

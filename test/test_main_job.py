@@ -4,6 +4,7 @@ import os
 import re
 import subprocess
 
+from conftest import node_echo
 from hyd_msgs_util.launcher import ProcessGroup, find_executable, param_args
 
 
@@ -24,7 +25,7 @@ def test_main_job_runs_the_closed_loop_and_reports_figures(tmp_path):
 
 
 def test_scripted_input_drives_the_simulator_open_loop():
-    with ProcessGroup(env=dict(os.environ), echo=None) as group:
+    with ProcessGroup(env=dict(os.environ), echo=node_echo()) as group:
         group.start("hyd_plant_sim", "simulator", param_args({"lockstep": True}))
         driver = group.start("hyd_plant_sim", "scripted_input")
         assert driver.wait(120) == 0, driver.output()

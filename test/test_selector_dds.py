@@ -184,13 +184,19 @@ def test_each_automatic_trip(processes, probe, name):
             stop_pub.publish(String(data="e-stop button"))
     timer = probe.node.create_timer(0.001, feed)
     try:
-        probe.spin_for(0.3)                     # healthy automatic operation first
-        for _ in range(5):                      # a start-up trip (no controller yet) is reset
-            if panel.reset().success or not panel.stopped():
-                if panel.mode(1).success:
+        # Healthy automatic operation first. The probe plays the controller in real time with a
+        # 1 ms timer, and this VM pauses 45-190 ms every few seconds (measured, issue 2): the
+        # 50 ms watchdog then trips -- correctly -- on the probe, not on the case under test.
+        # Such a trip before the fault is injected is reset and the healthy phase repeated.
+        probe.spin_for(0.3)
+        for _ in range(10):
+            if panel.stopped():
+                panel.reset()
+            if not panel.stopped() and panel.mode(1).success:
+                probe.spin_for(0.3)
+                if not panel.stopped():
                     break
             probe.spin_for(0.1)
-        probe.spin_for(0.3)
         assert not panel.stopped(), panel.values()
         faulty["on"] = True
         probe.spin_until(panel.stopped, 5.0, f"a trip on {name}")

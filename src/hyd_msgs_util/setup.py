@@ -21,5 +21,8 @@ setup(
     maintainer_email="maintainers@hyd-rig.org",
     description="hyd-rig topic contract, shared helpers, recording and analysis",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": [
+        "recorder = hyd_msgs_util.recorder_node:main",
+        "hyd_bag = hyd_msgs_util.bag_cli:main",
+    ]},
 )

@@ -124,6 +124,7 @@ class IdentificationNode(Node):
         self._samples = 0
         self._bad = 0
         self.result_path: Optional[Path] = None
+        self._reported = False
         self._say("idle")
         self.get_logger().info(f"relay identification up: {len(self.params['positions'])} "
                                f"positions, M = {self.params['relay.amplitude']:g} V; call "
@@ -139,6 +140,7 @@ class IdentificationNode(Node):
             return response
         self.sweep = RelaySweep(settings_from(self.params.values))
         self.result_path = None
+        self._reported = False
         n = len(self.sweep.s.positions)
         response.success, response.message = True, f"sweep over {n} positions starts at the next sample"
         self.get_logger().info(response.message)
@@ -149,6 +151,7 @@ class IdentificationNode(Node):
             response.success, response.message = False, "no sweep is running"
             return response
         self._abort("aborted on request")
+        self._finish()
         response.success, response.message = True, self._progress
         return response
 
@@ -157,10 +160,11 @@ class IdentificationNode(Node):
         self._stopped = v.get("stopped") == "True"
         if self._stopped and self.sweep is not None and not self.sweep.finished:
             self._abort(f"all-stop: {v.get('cause', '')}")
+            self._finish()
 
     def _abort(self, why: str) -> None:
+        """Abort now (0 V from here on); the result is written by `_finish`."""
         self.sweep.abort(why)
-        self._finish()
 
     # ------------------------------------------------------------------ the loop
     def _on_sample(self, msg: JointState) -> None:
@@ -171,6 +175,7 @@ class IdentificationNode(Node):
             self.get_logger().warning(f"ignoring sample: {exc}", throttle_duration_sec=1.0)
             if self.sweep is not None and not self.sweep.finished:
                 self._abort(f"malformed sample: {exc}")
+                self._finish()
             return
         self._samples += 1
         if self._last is not None and s.stamp_ns == self._last[0]:
@@ -197,10 +202,11 @@ class IdentificationNode(Node):
                 if (sweep.index, sweep.state) != (index, state):
                     self._say(sweep.progress())
                 if sweep.finished:
-                    self._finish()
                     u = 0.0
         self._last = (s.stamp_ns, u)
         self.pub_u.publish(messages.pump_voltage_msg(u, s.stamp_ns))
+        if sweep is not None and sweep.finished:
+            self._finish()  # after the answer: writing the files and the plot takes a while
 
     def _say(self, text: str) -> None:
         if text != self._progress:
@@ -209,6 +215,10 @@ class IdentificationNode(Node):
             self.get_logger().info(f"identification: {text}")
 
     def _finish(self) -> None:
+        """Publish and write the result of a finished sweep, once."""
+        if self._reported:
+            return
+        self._reported = True
         sw = self.sweep
         self._say(sw.progress())
         data = result_file.to_dict(sw.s, sw.results, sw.fits(), sw.rig_time, sw.state, sw.reason)

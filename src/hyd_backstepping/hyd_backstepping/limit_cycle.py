@@ -221,6 +221,7 @@ class OnlineDetector:
             self._t0 = t
         self._t.append(t)
         self._x.append(x)
+        relay_high = bool(relay_high)  # numpy booleans from recorded data are not `False`
         if self._high is False and relay_high:
             self._switch_idx.append(len(self._t) - 1)
             if len(self._switch_idx) >= 2:

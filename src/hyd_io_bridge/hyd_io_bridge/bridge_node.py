@@ -187,12 +187,14 @@ class BridgeNode(Node):
             self._load = p
             self._have["load"] = True
 
-    def _outputs(self, answer_step: int) -> Optional[list[int]]:
-        """The output image, or None while the outputs are not yet known (read only)."""
+    def _outputs(self, answer_step: int, u: Optional[float] = None) -> Optional[list[int]]:
+        """The output image (pump voltage `u`, default the newest command), or None while the
+        outputs are not yet known (read only)."""
         with self._cv:
             if not all(self._have.values()):
                 return None
-            return self.rmap.encode_outputs(answer_step, self._u, self._load, self._pattern)
+            return self.rmap.encode_outputs(answer_step, self._u if u is None else u,
+                                            self._load, self._pattern)
 
     # ------------------------------------------------------------------ the I/O thread
     def _run_guarded(self) -> None:
@@ -259,15 +261,25 @@ class BridgeNode(Node):
     def _loop_lockstep(self, link: ModbusLink) -> None:
         resend = self.params["lockstep_resend_s"]
         inp = self._exchange(link, None)
+        last_step = -1
         while not self._stop.is_set():
+            if inp.step < last_step:
+                # the rig restarted (a reset): answers held for the old run's stamps would be
+                # taken for answers to the new run's samples of the same stamps -- drop them
+                with self._cv:
+                    self._answers.clear()
+            last_step = inp.step
             self._last = inp
             stamp = inp.step * self.period_ns
             self._publish_inputs(inp, stamp)
             with self._cv:
                 answered = self._cv.wait_for(lambda: stamp in self._answers or self._stop.is_set(),
                                              timeout=resend)
-                if answered and stamp in self._answers:
-                    self._u = self._answers[stamp]  # the answer to this sample, not a later one
+                # the answer to this sample -- not whatever command came in last (a re-answer of
+                # an earlier sample, the selector's reply to a mode request) by the time we write
+                u = self._answers.get(stamp, self._u)
+                for later in [k for k in self._answers if k > stamp]:
+                    del self._answers[later]  # answers to samples not sent yet: an old run's
             if not answered:
                 self._stats["resends"] += 1
                 self.get_logger().warning(
@@ -276,7 +288,7 @@ class BridgeNode(Node):
                     throttle_duration_sec=1.0)
                 inp = self._exchange(link, None)  # send it again (or the rig was reset meanwhile)
                 continue
-            inp = self._exchange(link, self._outputs(inp.step))
+            inp = self._exchange(link, self._outputs(inp.step, u))
 
     def _loop_realtime(self, link: ModbusLink) -> None:
         stale = 0

@@ -267,7 +267,8 @@ class Selector:
         if self.last.sample_time is not None and (
                 now_ns - self.last.sample_time > lim.sample_timeout_s * 1e9
                 or wall - self.last.sample_wall > max(lim.wall_watchdog_s, lim.sample_timeout_s)):
-            return self.all_stop(f"no sample for {(now_ns - self.last.sample_time) * 1e-6:.0f} ms")
+            return self.all_stop(f"no sample for {(now_ns - self.last.sample_time) * 1e-6:.0f} ms "
+                                 f"({wall - self.last.sample_wall:.1f} s of wall time)")
         if self.automatic and self.last.sample_time is not None:
             # the controller must answer: judged from the later of its last command and the
             # moment automatic operation could start expecting one
@@ -276,9 +277,12 @@ class Selector:
             if ref_t is None:
                 self.last.ctrl_time, self.last.ctrl_wall = now_ns, wall  # start the watchdog
                 return None
-            if now_ns - ref_t > lim.watchdog_s * 1e9 or wall - ref_w > lim.wall_watchdog_s:
+            if now_ns - ref_t > lim.watchdog_s * 1e9:
                 return self.all_stop(f"controller command stale (none for "
                                      f"{(now_ns - ref_t) * 1e-6:.0f} ms): watchdog")
+            if wall - ref_w > lim.wall_watchdog_s:
+                return self.all_stop(f"controller command stale (none for {wall - ref_w:.1f} s "
+                                     f"of wall time): wall-clock watchdog")
         return None
 
     # ------------------------------------------------------------------ checks

@@ -132,6 +132,14 @@ class VirtualRigNode(SimulatorNode):
         with self.lock:
             super()._tick()
 
+    def _resend_if_unanswered(self) -> None:
+        # Under the lock like every other access to the plant and the image: this timer runs on
+        # the ROS thread, and a resend that interleaved with a Modbus step refreshed the image
+        # with the sample from before the step -- the bridge then sent an old stamp after a newer
+        # one, the controller took it for a rig restart and restarted its observers mid-run.
+        with self.lock:
+            super()._resend_if_unanswered()
+
     def _on_reset(self, request, response):
         with self.lock:
             return super()._on_reset(request, response)

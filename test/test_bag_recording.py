@@ -1,0 +1,228 @@
+"""Recording with the recorder node and offline analysis with hyd_bag (issue 6), over real DDS
+and real bag files read back with rosbags.
+
+- round trip: the closed loop in lockstep recorded for over 60 s of 1 kHz samples, split into
+  parts; every sample in the bag (consecutive stamps in every stamp segment), stamps monotonic;
+  the tracking analysis gives the controller's own max error;
+- friction: an open-loop run at constant voltages recorded; Dv and fc within 5 % of the model;
+- a recorder killed with SIGKILL: the closed parts are read, the lost part is named and what
+  could be recovered of it is read."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import node_echo
+from hyd_backstepping.experiment import RigSession
+from hyd_backstepping.main_job import LOAD_PRESSURE, start_graph
+from hyd_backstepping.trajectories import load_trajectory_file
+from hyd_msgs_util import contract, diagnostics
+from hyd_msgs_util.bag_analysis import friction_fit, sample_arrays, tracking_segments
+from hyd_msgs_util.bag_reader import BagError, bag_parts, read, segments_of_stamps
+from hyd_msgs_util.config_files import config_path, load_yaml
+from hyd_msgs_util.launcher import ProcessGroup, find_executable, param_args
+
+TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
+MODEL = load_yaml(config_path("rig_model.yaml"))["/**"]["ros__parameters"]["model"]
+
+
+def start_recorder(group, out: Path, **params):
+    rec = group.start("hyd_msgs_util", "recorder",
+                      param_args({"output_dir": str(out), **params}))
+    assert rec.wait_for_output("recording", 20.0), rec.output()
+    return rec
+
+
+def wait_recording(session, topics, timeout=30.0):
+    """Until the recorder's diagnostics show messages received on every one of `topics`: DDS
+    discovery takes a moment, and what is published before the recorder matched is not in the bag."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    seen = {}
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name.startswith("recorder:"):
+                seen.update(diagnostics.values_of(st))
+    sub = session.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, on_diag,
+                                           contract.DIAGNOSTICS.qos)
+    try:
+        session.spin_until(lambda: all(int(seen.get(f"{t} received", "0")) > 0 for t in topics),
+                           timeout, "the recorder to receive " + ", ".join(topics))
+    finally:
+        session.node.destroy_subscription(sub)
+
+
+def the_bag(out: Path) -> Path:
+    bags = sorted(p for p in out.iterdir() if p.is_dir() and not p.name.rsplit("_", 1)[-1].isdigit())
+    assert len(bags) == 1, list(out.iterdir())
+    return bags[0]
+
+
+def test_round_trip_of_a_closed_loop_run_and_its_tracking_analysis(ros, tmp_path):
+    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
+    session = None
+    try:
+        rec = start_recorder(group, tmp_path, **{"split.max_duration_s": 20.0})
+        start_graph(group, lockstep=True)
+        session = RigSession("bag_session")
+        session.wait_for_graph()
+        wait_recording(session, [contract.SAMPLE.name, contract.REFERENCE.name,
+                                 contract.PUMP_VOLTAGE.name, contract.GROUND_TRUTH.name])
+        session.prepare_rig(LOAD_PRESSURE)
+        runs = [session.run_trajectory(TRAJ[n]) for n in
+                ("poly-100mm-20s", "sine-5mm-0.2Hz", "sine-2mm-0.5Hz", "poly-10mm-2s", "sine-5mm-0.2Hz")]
+        time.sleep(1.5)   # the controller's last diagnostics of the last run
+        for node in group.nodes:
+            if node is not rec:
+                node.stop()
+        assert rec.stop() == 0      # SIGINT: the bag is closed, metadata written
+    finally:
+        if session is not None:
+            session.close()
+        group.stop_all()
+    bag = the_bag(tmp_path)
+    parts = bag_parts(bag)
+    assert len(parts) >= 3 and all((p / "metadata.yaml").exists() for p in parts)
+    data = read(bag)
+    assert not data.lost
+    s = sample_arrays(data)
+    total = 0
+    segs = segments_of_stamps(list(s.stamp))
+    assert len(segs) == 6   # the samples before the first reset, then one segment per run
+    for i, (a, b) in enumerate(segs):
+        if i > 0:
+            assert s.stamp[a] == 0   # after a reset: every sample from the first one on
+        d = np.diff(s.stamp[a:b])
+        # lockstep publishes consecutive stamps; a re-sent sample repeats one (d == 0)
+        assert np.all((d == 1_000_000) | (d == 0)), f"gap in stamps {s.stamp[a]}..{s.stamp[b - 1]}"
+        total += len(np.unique(s.stamp[a:b]))
+    assert total >= 60_000, total
+    # the recorder's own account: everything it received was written, nothing missing upstream
+    rec_diag = [diagnostics.values_of(st) for _, m in data.messages[contract.DIAGNOSTICS.name]
+                for st in m.status if st.name.startswith("recorder:")]
+    assert rec_diag and rec_diag[-1]["samples_missing"] == "0"
+    # tracking from the bag = the controller's own figure for each run
+    ctrl = [(t, diagnostics.values_of(st)) for t, m in data.messages[contract.DIAGNOSTICS.name]
+            for st in m.status if st.name.startswith("backstepping_controller:")]
+    segs = tracking_segments(data)
+    assert [g.name for g in segs] == [r.name for r in runs]
+    for seg, run in zip(segs, runs):
+        lo, hi = seg.recv_window
+        own = [v for t, v in ctrl if lo <= t <= hi and v.get("run_start_ns") == str(seg.start_ns)]
+        assert own, seg.name
+        # the diagnostics carry 6 significant digits
+        assert seg.max_error == pytest.approx(float(own[-1]["error_max_m"]), rel=1e-5)
+        # the session's figure covers the trajectory only, the bag's segment the hold after it too
+        during = seg.t <= TRAJ[seg.name].duration + 1e-9
+        assert np.max(np.abs(seg.x_true - seg.x_ref)[during]) == pytest.approx(run.max_error, abs=1e-12)
+        print(f"\n  {seg.line()}")
+
+
+def test_friction_fit_recovers_the_model_dv_and_fc(ros, tmp_path):
+    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
+    try:
+        rec = start_recorder(group, tmp_path, topics=contract.SAMPLE.name,
+                             **{"split.max_duration_s": 0.0})
+        sim = group.start("hyd_plant_sim", "simulator", param_args({"lockstep": True}))
+        assert sim.wait_for_output("simulated rig up", 20.0)
+        drive = group.start("hyd_plant_sim", "scripted_input", param_args({
+            "segment_durations": [0.3, 1.5, 1.5, 1.5, 1.5, 0.3],
+            "segment_voltages": [0.0, 2.0, 4.0, 6.0, 8.0, 0.0]}))
+        assert drive.wait(120.0) == 0, drive.output()
+        assert rec.stop() == 0
+    finally:
+        group.stop_all()
+    fit = friction_fit(read(the_bag(tmp_path)))
+    print(f"\n  {fit.text()}  (model: Dv {MODEL['Dv']:.5g}, fc {MODEL['fc']:.5g})")
+    assert fit.dv == pytest.approx(MODEL["Dv"], rel=0.05)
+    assert fit.fc == pytest.approx(MODEL["fc"], rel=0.05)
+    assert len(fit.v) == 4
+
+
+def test_a_killed_recorder_leaves_closed_parts_and_says_what_is_lost(ros, tmp_path):
+    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
+    try:
+        topics = f"{contract.SAMPLE.name},{contract.CLOCK.name},{contract.GROUND_TRUTH.name}"
+        rec = start_recorder(group, tmp_path / "split", topics=topics,
+                             **{"split.max_duration_s": 2.0})
+        whole = start_recorder(group, tmp_path / "whole", topics=topics,
+                               **{"split.max_duration_s": 0.0})
+        sim = group.start("hyd_plant_sim", "simulator", param_args({"lockstep": False}))
+        assert sim.wait_for_output("simulated rig up", 20.0)
+        time.sleep(7.0)
+        for r in (rec, whole):
+            r.send(signal.SIGKILL)
+            r.wait(5.0)
+    finally:
+        group.stop_all()
+    # one part of 7 s, never closed: its complete 1 MiB chunks are recovered, the rest is named
+    data = read(the_bag(tmp_path / "whole"))
+    assert len(data.lost) == 1 and "recovered" in data.lost[0], data.lost
+    s = sample_arrays(data)
+    assert len(s.stamp) > 2000 and np.all(np.diff(s.stamp) > 0)
+    bag = the_bag(tmp_path / "split")
+    data = read(bag)
+    assert len(data.lost) == 1 and "never closed" in data.lost[0], data.lost
+    s = sample_arrays(data)
+    assert len(s.stamp) > 3000          # the closed parts: at least 3 x 2 s at 1 kHz (real time)
+    # the CLI says the same, and exits 0 (the bag is readable up to the loss)
+    exe = find_executable("hyd_msgs_util", "hyd_bag")
+    out = subprocess.run([sys.executable, str(exe), "summary", str(bag)], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "LOST:" in out.stdout and contract.SAMPLE.name in out.stdout
+
+
+def test_missing_and_foreign_bags_get_a_clear_error(tmp_path):
+    with pytest.raises(BagError, match="no such bag"):
+        read(tmp_path / "nothing")
+    (tmp_path / "empty").mkdir()
+    data = read(tmp_path / "empty")
+    assert data.lost   # no metadata: named as lost, nothing invented
+    with pytest.raises(BagError, match="no messages on"):
+        data.need(contract.SAMPLE.name)
+    exe = find_executable("hyd_msgs_util", "hyd_bag")
+    out = subprocess.run([sys.executable, str(exe), "tracking", str(tmp_path / "nothing")],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "no such bag" in out.stderr
+
+
+def test_relay_identification_offline_from_the_bag_gives_the_online_result(ros, tmp_path):
+    from hyd_msgs_util.bag_analysis import relay_offline
+    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
+    session = None
+    topics = ",".join(t.name for t in (contract.SAMPLE, contract.CONTROL_COMMAND,
+                                        contract.IDENTIFICATION_PROGRESS,
+                                        contract.IDENTIFICATION_RESULT))
+    try:
+        rec = start_recorder(group, tmp_path / "bags", topics=topics)
+        start_graph(group, lockstep=True, controller="identification",
+                    controller_params={"output_dir": str(tmp_path / "ident"),
+                                       "positions": [0.25, 0.27]})
+        session = RigSession("bag_relay_session")
+        session.wait_for_nodes(["plant_sim", "selector", "relay_identification"])
+        wait_recording(session, [contract.SAMPLE.name, contract.CONTROL_COMMAND.name,
+                                 contract.IDENTIFICATION_PROGRESS.name])
+        session.prepare_rig(LOAD_PRESSURE)
+        online = session.run_identification(progress=lambda text: None)
+        assert online["state"] == "done", online["reason"]
+        time.sleep(0.5)
+        assert rec.stop() == 0
+    finally:
+        if session is not None:
+            session.close()
+        group.stop_all()
+    lines = relay_offline(read(the_bag(tmp_path / "bags")))
+    assert len(lines) == 2, lines
+    for line, p in zip(lines, online["positions"]):
+        print(f"\n  {line}")
+        assert "offline detector" not in line, line
+        t_off = float(line.split("T_crit")[1].split("ms")[0])
+        a_off = float(line.split("A_osc")[1].split("um")[0])
+        assert t_off == pytest.approx(p["t_crit_s"] * 1e3, abs=1e-3)   # printed to 1 us
+        assert a_off == pytest.approx(p["a_osc_m"] * 1e6, abs=0.01)    # printed to 0.01 um
