@@ -61,8 +61,13 @@ class Probe:
         client = AsyncParameterClient(self.node, node_name)
         self.spin_until(lambda: client.services_are_ready(), timeout,
                         f"parameter services of {node_name}")
-        future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
-        return self.wait_future(future, timeout, f"set_parameters on {node_name}").results
+        for attempt in range(3):
+            future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+            try:
+                return self.wait_future(future, timeout / 3, f"set_parameters on {node_name}").results
+            except AssertionError:
+                if attempt == 2:
+                    raise
 
     def get_parameters(self, node_name: str, names: list[str], timeout: float = 10.0) -> dict:
         client = AsyncParameterClient(self.node, node_name)
@@ -73,9 +78,17 @@ class Probe:
         return {n: Parameter.from_parameter_msg(_named(n, v)).value for n, v in zip(names, values)}
 
     def call(self, srv_type, name: str, request, timeout: float = 10.0):
+        """Call a service; an unanswered request is sent again after timeout/3 (the services
+        called here are idempotent; a lost reply has been seen on this machine under load)."""
         client = self.node.create_client(srv_type, name)
         self.spin_until(lambda: client.service_is_ready(), timeout, f"service {name}")
-        return self.wait_future(client.call_async(request), timeout, f"reply of {name}")
+        for attempt in range(3):
+            future = client.call_async(request)
+            try:
+                return self.wait_future(future, timeout / 3, f"reply of {name}")
+            except AssertionError:
+                if attempt == 2:
+                    raise
 
     def close(self) -> None:
         self.executor.remove_node(self.node)

@@ -38,23 +38,8 @@ def start_recorder(group, out: Path, **params):
     return rec
 
 
-def wait_recording(session, topics, timeout=30.0):
-    """Until the recorder's diagnostics show messages received on every one of `topics`: DDS
-    discovery takes a moment, and what is published before the recorder matched is not in the bag."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    seen = {}
-
-    def on_diag(msg):
-        for st in msg.status:
-            if st.name.startswith("recorder:"):
-                seen.update(diagnostics.values_of(st))
-    sub = session.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, on_diag,
-                                           contract.DIAGNOSTICS.qos)
-    try:
-        session.spin_until(lambda: all(int(seen.get(f"{t} received", "0")) > 0 for t in topics),
-                           timeout, "the recorder to receive " + ", ".join(topics))
-    finally:
-        session.node.destroy_subscription(sub)
+def wait_recording(session, topics):
+    session.wait_for_recorder(topics)
 
 
 def the_bag(out: Path) -> Path:
@@ -226,3 +211,31 @@ def test_relay_identification_offline_from_the_bag_gives_the_online_result(ros, 
         a_off = float(line.split("A_osc")[1].split("um")[0])
         assert t_off == pytest.approx(p["t_crit_s"] * 1e3, abs=1e-3)   # printed to 1 us
         assert a_off == pytest.approx(p["a_osc_m"] * 1e6, abs=0.01)    # printed to 0.01 um
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+@pytest.mark.parametrize("version", [8, 9])
+def test_reads_bags_of_both_versions_and_storages(tmp_path, storage, version):
+    """Bags laid out as `ros2 bag record` writes them (rosbags' Writer, the Jazzy types): the
+    analysis reads versions 8 and 9, mcap and sqlite3, alike."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from hyd_msgs_util.bag_analysis import summary
+    from hyd_msgs_util.bag_writer import typestore
+    ts = typestore()
+    js, hdr, tm = (ts.types[n] for n in ("sensor_msgs/msg/JointState", "std_msgs/msg/Header",
+                                          "builtin_interfaces/msg/Time"))
+    path = tmp_path / "native"
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=version, storage_plugin=plugin) as w:
+        conn = w.add_connection(contract.SAMPLE.name, "sensor_msgs/msg/JointState", typestore=ts)
+        for k in range(1500):
+            m = js(header=hdr(stamp=tm(sec=0, nanosec=k * 1_000_000), frame_id=""),
+                   name=["x_c", "p_A", "p_B", "p_L", "alpha", "end_left", "end_right", "x_raw"],
+                   position=np.array([0.25 + k * 1e-6, 5e6, 2e5, 5e6, 0.0, 0.0, 0.0, 0.37]),
+                   velocity=np.empty(0), effort=np.empty(0))
+            w.write(conn, 10_000 + k * 1_000_000, ts.serialize_cdr(m, js.__msgtype__))
+    data = read(path)
+    s = sample_arrays(data)
+    assert len(s.stamp) == 1500 and np.all(np.diff(s.stamp) == 1_000_000)
+    assert s.x[-1] == pytest.approx(0.25 + 1499e-6)
+    assert any("1500 in 1 stamp segment" in line and "0 gaps" in line for line in summary(data))

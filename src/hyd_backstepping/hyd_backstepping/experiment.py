@@ -132,17 +132,34 @@ class RigSession:
         self.spin_until(future.done, timeout, what)
         return future.result()
 
+    def _retrying(self, send, timeout: float, what: str):
+        """`send()` -> Future, waited for; sent again if no reply comes within a third of
+        `timeout`. The requests here are idempotent (set a value, select a mode, reset), and a
+        reply has been seen to go missing on this machine under full load -- a retry, as an
+        operator would, rather than a failed session."""
+        attempts = 3
+        for attempt in range(attempts):
+            future = send()
+            try:
+                return self._wait(future, timeout / attempts, what)
+            except SessionError:
+                if attempt == attempts - 1:
+                    raise SessionError(f"no reply to {what} in {attempts} attempts "
+                                       f"({timeout:g} s)") from None
+
     def _set(self, client: AsyncParameterClient, node: str, values: dict, timeout: float) -> None:
         self.spin_until(client.services_are_ready, timeout, f"parameter services of {node}")
-        res = self._wait(client.set_parameters([Parameter(k, value=v) for k, v in values.items()]),
-                         timeout, f"set_parameters on {node}")
+        res = self._retrying(
+            lambda: client.set_parameters([Parameter(k, value=v) for k, v in values.items()]),
+            timeout, f"set_parameters on {node}")
         for (k, _), r in zip(values.items(), res.results):
             if not r.successful:
                 raise SessionError(f"{node} refused {k}: {r.reason}")
 
     def _call(self, client, name: str, timeout: float) -> Trigger.Response:
         self.spin_until(client.service_is_ready, timeout, f"service {name}")
-        return self._wait(client.call_async(Trigger.Request()), timeout, f"reply of {name}")
+        return self._retrying(lambda: client.call_async(Trigger.Request()), timeout,
+                              f"reply of {name}")
 
     # ------------------------------------------------------------------ callbacks
     def _on_truth(self, msg: JointState) -> None:
@@ -184,6 +201,23 @@ class RigSession:
             client = AsyncParameterClient(self.node, node)
             self.spin_until(client.services_are_ready, timeout, f"{node} to come up")
         self.spin_until(lambda: bool(self.safety), timeout, "the selector's safety state")
+
+    def wait_for_recorder(self, topics: Sequence[str], timeout: float = 30.0) -> None:
+        """Until the recorder's diagnostics show messages received on each of `topics`: what is
+        published before it has discovered a publisher is not in the bag."""
+        seen: dict = {}
+
+        def on_diag(msg: DiagnosticArray) -> None:
+            for st in msg.status:
+                if st.name.startswith("recorder:"):
+                    seen.update(diagnostics.values_of(st))
+        sub = self.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, on_diag,
+                                            contract.DIAGNOSTICS.qos)
+        try:
+            self.spin_until(lambda: all(int(seen.get(f"{t} received", "0")) > 0 for t in topics),
+                            timeout, "the recorder to receive " + ", ".join(topics))
+        finally:
+            self.node.destroy_subscription(sub)
 
     def run_identification(self, timeout: float = 900.0, progress=print) -> dict:
         """Start the relay identification sweep and wait for its result (the parsed YAML of

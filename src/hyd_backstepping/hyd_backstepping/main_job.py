@@ -2,7 +2,8 @@
 
     ros2 run hyd_backstepping main_job [--lockstep] [--plots DIR]
 
-Starts the simulator, the reference node and the backstepping controller as separate processes,
+Starts the recorder (the run goes into a bag in log/bags/), the simulator, the selector, the
+reference node and the backstepping controller as separate processes,
 runs the controller's test set (config/trajectories.yaml: test_set) from rest at each trajectory's
 start under the 50 bar load, and prints per trajectory the max and RMS position error (true
 position minus reference) and max |u|, with a PNG plot of each run. Stops every process it
@@ -20,6 +21,7 @@ from typing import Optional, Sequence
 
 import rclpy
 
+from hyd_msgs_util import contract
 from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import LaunchError, ProcessGroup, param_args
 
@@ -86,6 +88,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help="directory for the tracking plots (PNG)")
     parser.add_argument("--trajectories", nargs="*", help="run these instead of the test set")
     parser.add_argument("--quiet", action="store_true", help="do not echo the nodes' output")
+    parser.add_argument("--bags", default="log/bags",
+                        help="the run is recorded here (hyd_msgs_util recorder); '' = no recording")
     opts = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _interrupt)
 
@@ -106,9 +110,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     session = None
     try:
         with ProcessGroup(env=env, echo=None if opts.quiet else sys.stdout) as group:
+            recorder = None
+            if opts.bags:
+                # first, so that it has matched the graph's publishers before the runs start
+                recorder = group.start("hyd_msgs_util", "recorder",
+                                       param_args({"output_dir": str(Path(opts.bags).resolve()),
+                                                   "prefix": "main_job"}))
+                if not recorder.wait_for_output("recording", 30.0):
+                    raise SessionError(f"the recorder did not start: {recorder.output()[-500:]}")
             start_graph(group, opts.lockstep, opts.composed, opts.virtual_rig)
             session = RigSession("main_job")
             session.wait_for_graph()
+            if recorder is not None:
+                session.wait_for_recorder([contract.SAMPLE.name, contract.PUMP_VOLTAGE.name])
             session.prepare_rig(LOAD_PRESSURE)
             for name in names:
                 traj = trajectories[name]
@@ -120,6 +134,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 for node in group.nodes:
                     if not node.running():
                         raise SessionError(f"{node.name} exited with code {node.returncode}")
+            if recorder is not None:
+                recorder.stop()   # SIGINT: the bag is closed and its metadata written
+                bag = next((line.split("in ", 1)[1] for line in recorder.output().splitlines()
+                            if "bag closed:" in line), "")
+                print(f"main job: recorded: {bag}  (analyse: ros2 run hyd_msgs_util hyd_bag "
+                      f"tracking <bag>)", flush=True)
     except (LaunchError, SessionError) as exc:
         print(f"main job: {exc}", file=sys.stderr, flush=True)
         code = 2
