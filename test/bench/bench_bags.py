@@ -2,8 +2,8 @@
 
     test/bench/run.sh bench_bags.py [--minutes 10] [--seconds 10]
 
-1. Headroom: a publisher process sends k JointState topics of the contract at 1 kHz (best effort,
-   as the sample), the recorder records them for `--seconds`; published vs recorded per k = 1..6.
+1. Headroom: a publisher process sends k JointState topics of the contract at 1 kHz (each with
+   its contract QoS), the recorder records them for `--seconds`; published vs recorded per k = 1..6.
 2. Analysis time: a synthetic `--minutes` bag at 1 kHz (sample + ground truth + pump voltage, as
    the graph records them) is written with rosbags; `hyd_bag summary`'s work (read + decode +
    summary) is timed against a bare rosbags AnyReader iteration that deserialises the same
@@ -35,8 +35,9 @@ rclpy.init()
 n = rclpy.create_node("bench_publisher")
 topics = sys.argv[1].split(",")
 seconds = float(sys.argv[2])
-qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-pubs = [n.create_publisher(JointState, t, qos) for t in topics]
+from hyd_msgs_util import contract
+qos = {t.name: t.qos for t in contract.TOPICS}   # each topic with its contract QoS
+pubs = [n.create_publisher(JointState, t, qos[t]) for t in topics]
 time.sleep(2.0)   # discovery
 msg = JointState(); msg.name = ["x_c", "p_A", "p_B", "p_L", "alpha", "end_left", "end_right", "x_raw"]
 k = 0; t0 = time.monotonic()
@@ -137,10 +138,12 @@ def main() -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--skip-headroom", action="store_true")
+    ap.add_argument("--skip-analysis", action="store_true")
     opts = ap.parse_args()
     if not opts.skip_headroom:
         headroom(opts.seconds)
-    analysis_ratio(opts.minutes)
+    if not opts.skip_analysis:
+        analysis_ratio(opts.minutes)
     return 0
 
 
