@@ -115,6 +115,13 @@ def test_friction_fit_recovers_the_model_dv_and_fc(ros, tmp_path):
                              **{"split.max_duration_s": 0.0})
         sim = group.start("hyd_plant_sim", "simulator", param_args({"lockstep": True}))
         assert sim.wait_for_output("simulated rig up", 20.0)
+        # in lockstep the simulator re-sends its first sample until answered: once the recorder
+        # has it, the drive may start -- nothing of the run is published before the recorder matched
+        waiter = RigSession("friction_session")
+        try:
+            waiter.wait_for_recorder([contract.SAMPLE.name])
+        finally:
+            waiter.close()
         drive = group.start("hyd_plant_sim", "scripted_input", param_args({
             "segment_durations": [0.3, 1.5, 1.5, 1.5, 1.5, 0.3],
             "segment_voltages": [0.0, 2.0, 4.0, 6.0, 8.0, 0.0]}))
