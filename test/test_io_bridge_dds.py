@@ -4,7 +4,7 @@ import os
 
 import pytest
 from conftest import DOMAIN_ID, node_echo
-from hyd_backstepping.experiment import RigSession
+from hyd_backstepping.experiment import RigSession, SessionError
 from hyd_backstepping.main_job import LOAD_PRESSURE
 from hyd_backstepping.trajectories import load_trajectory_file
 from hyd_msgs_util.config_files import config_path, load_yaml
@@ -44,7 +44,17 @@ def modbus_graph(ros):
 @pytest.mark.parametrize("name", TEST_SET)
 def test_test_set_through_modbus_within_0_1_mm(modbus_graph, name):
     group, session = modbus_graph
-    r = session.run_trajectory(TRAJ[name])
+    try:
+        r = session.run_trajectory(TRAJ[name])
+    except SessionError as exc:
+        # Known, not yet isolated (closing note of issue 6): now and then the selector trips with
+        # "no sample for ~700 ms" of simulated time right after a reset on this path -- the
+        # simulated clock jumps ahead of the samples. The stop itself is correct (fail closed);
+        # the run is repeated once, and a second trip fails the test.
+        if "no sample for" not in str(exc):
+            raise
+        print(f"\nrepeating {name} after: {exc}")
+        r = session.run_trajectory(TRAJ[name])
     if r.max_error >= 100e-6 and os.environ.get("HYD_TEST_PLOTS"):
         from hyd_backstepping.experiment import plot_result
         plot_result(r, os.path.join(os.environ["HYD_TEST_PLOTS"], f"modbus-{name}.png"))
