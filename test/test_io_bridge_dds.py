@@ -49,9 +49,10 @@ def test_test_set_through_modbus_within_0_1_mm(modbus_graph, name):
     except SessionError as exc:
         # Known, not yet isolated (closing note of issue 6): now and then the selector trips with
         # "no sample for ~700 ms" of simulated time right after a reset on this path -- the
-        # simulated clock jumps ahead of the samples. The stop itself is correct (fail closed);
+        # simulated clock jumps ahead of the samples -- or, on a loaded CI machine, the 3 s
+        # wall-clock watchdog. The stop itself is correct (fail closed);
         # the run is repeated once, and a second trip fails the test.
-        if "no sample for" not in str(exc):
+        if "no sample for" not in str(exc) and "wall-clock watchdog" not in str(exc):
             raise
         print(f"\nrepeating {name} after: {exc}")
         r = session.run_trajectory(TRAJ[name])

@@ -222,15 +222,17 @@ class IdentificationNode(Node):
         sw = self.sweep
         self._say(sw.progress())
         data = result_file.to_dict(sw.s, sw.results, sw.fits(), sw.rig_time, sw.state, sw.reason)
-        self.pub_result.publish(String(data=yaml.safe_dump(data, sort_keys=False)))
         out = Path(self.params["output_dir"])
         try:
+            # the files first: whoever gets the result message may open them at once
             result_file.write(out / "result.yaml", data)
             self.result_path = out / "result.yaml"
             if sw.results:
                 result_file.plot(data, out / "result.png")
         except OSError as exc:
             self.get_logger().error(f"result not written to {out}: {exc}")
+        self.pub_result.publish(String(data=yaml.safe_dump(data, sort_keys=False)))
+        if self.result_path is None:
             return
         text = f"identification {sw.state}: {len(sw.results)} positions, result in {out}/result.yaml"
         # one severity per call site: rclpy refuses a call site whose severity changes
