@@ -38,10 +38,6 @@ def start_recorder(group, out: Path, **params):
     return rec
 
 
-def wait_recording(session, topics):
-    session.wait_for_recorder(topics)
-
-
 def the_bag(out: Path) -> Path:
     bags = sorted(p for p in out.iterdir() if p.is_dir() and not p.name.rsplit("_", 1)[-1].isdigit())
     assert len(bags) == 1, list(out.iterdir())
@@ -56,8 +52,8 @@ def test_round_trip_of_a_closed_loop_run_and_its_tracking_analysis(ros, tmp_path
         start_graph(group, lockstep=True)
         session = RigSession("bag_session")
         session.wait_for_graph()
-        wait_recording(session, [contract.SAMPLE.name, contract.REFERENCE.name,
-                                 contract.PUMP_VOLTAGE.name, contract.GROUND_TRUTH.name])
+        session.wait_for_recorder([contract.SAMPLE.name, contract.REFERENCE.name,
+                                   contract.PUMP_VOLTAGE.name, contract.GROUND_TRUTH.name])
         session.prepare_rig(LOAD_PRESSURE)
         runs = [session.run_trajectory(TRAJ[n]) for n in
                 ("poly-100mm-20s", "sine-5mm-0.2Hz", "sine-2mm-0.5Hz", "poly-10mm-2s", "sine-5mm-0.2Hz")]
@@ -198,8 +194,8 @@ def test_relay_identification_offline_from_the_bag_gives_the_online_result(ros, 
                                        "positions": [0.25, 0.27]})
         session = RigSession("bag_relay_session")
         session.wait_for_nodes(["plant_sim", "selector", "relay_identification"])
-        wait_recording(session, [contract.SAMPLE.name, contract.CONTROL_COMMAND.name,
-                                 contract.IDENTIFICATION_PROGRESS.name])
+        session.wait_for_recorder([contract.SAMPLE.name, contract.CONTROL_COMMAND.name,
+                                   contract.IDENTIFICATION_PROGRESS.name])
         session.prepare_rig(LOAD_PRESSURE)
         online = session.run_identification(progress=lambda text: None)
         assert online["state"] == "done", online["reason"]
