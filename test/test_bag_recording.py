@@ -96,8 +96,10 @@ def test_round_trip_of_a_closed_loop_run_and_its_tracking_analysis(ros, tmp_path
         lo, hi = seg.recv_window
         own = [v for t, v in ctrl if lo <= t <= hi and v.get("run_start_ns") == str(seg.start_ns)]
         assert own, seg.name
-        # the diagnostics carry 6 significant digits
-        assert seg.max_error == pytest.approx(float(own[-1]["error_max_m"]), rel=1e-5)
+        # the diagnostics carry 6 significant digits; where the controller had to carry a late
+        # reference point forward (its diagnostics count them) its error differs by the
+        # extrapolation's, well below 1 um
+        assert seg.max_error == pytest.approx(float(own[-1]["error_max_m"]), rel=1e-5, abs=1e-6)
         # the session's figure covers the trajectory only, the bag's segment the hold after it too
         during = seg.t <= TRAJ[seg.name].duration + 1e-9
         assert np.max(np.abs(seg.x_true - seg.x_ref)[during]) == pytest.approx(run.max_error, abs=1e-12)

@@ -144,7 +144,9 @@ def test_all_stop_within_one_period_latched_and_reset_rules(processes, probe):
     assert not refused.success and "manual command" in refused.message
     panel.pub_manual.publish(messages.pump_voltage_msg(0.0, 0))
     probe.spin_for(0.2)
-    assert panel.reset().success and not panel.stopped()
+    assert panel.reset().success
+    # the latched state follows the reply (another message, on another topic)
+    probe.spin_until(lambda: not panel.stopped(), 5.0, "the reset on the latched safety state")
 
 
 TRIPS = {

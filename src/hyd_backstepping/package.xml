@@ -11,6 +11,9 @@
   <exec_depend>hyd_plant_sim</exec_depend>
   <exec_depend>hyd_io_bridge</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <!-- launch/hyd_rig.launch.py (native installs; the process launcher needs neither) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

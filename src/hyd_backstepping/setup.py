@@ -9,6 +9,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        # `ros2 launch hyd_backstepping hyd_rig.launch.py` on a native Jazzy install
+        ("share/" + package_name + "/launch", ["launch/hyd_rig.launch.py"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -25,6 +27,7 @@ setup(
             "pid_controller = hyd_backstepping.pid_node:main",
             "identification = hyd_backstepping.identification_node:main",
             "baseline_job = hyd_backstepping.baseline_job:main",
+            "graph = hyd_backstepping.graph_launcher:main",
         ],
     },
 )

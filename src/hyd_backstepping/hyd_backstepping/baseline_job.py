@@ -24,6 +24,7 @@ import rclpy
 
 from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import LaunchError, ProcessGroup
+from hyd_msgs_util.node_main import default_discovery_to_localhost
 
 from .experiment import CONTROLLER_NODE, RigSession, SessionError, plot_result
 from .main_job import LOAD_PRESSURE, REQUIREMENT, start_controller, start_graph
@@ -73,6 +74,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
           f"set; simulator, {mode}, 50 bar load; ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}",
           flush=True)
     code = 0
+    default_discovery_to_localhost()  # this process joins the graph too
     rclpy.init()
     table: dict[str, list] = {}
     try:

@@ -24,8 +24,10 @@ import rclpy
 from hyd_msgs_util import contract
 from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import LaunchError, ProcessGroup, param_args
+from hyd_msgs_util.node_main import default_discovery_to_localhost
 
 from .experiment import RigSession, SessionError, plot_result
+from .graph_spec import GraphError, NodeSpec, controller_spec, graph_nodes
 from .trajectories import load_trajectory_file
 
 REQUIREMENT = 100e-6  # m: position error below 0.1 mm (seed 000 §5)
@@ -36,44 +38,28 @@ def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-CONTROLLERS = {"backstepping": "controller", "pid": "pid_controller",
-               "identification": "identification"}
-"""--controller choices -> hyd_backstepping executables (one runs at a time: all of them
-publish /hyd/control/pump_voltage)."""
-
-
 def start_graph(group: ProcessGroup, lockstep: bool, composed: bool = False,
                 virtual_rig: bool = False, controller: str = "backstepping",
                 controller_params: Optional[dict] = None) -> None:
-    """Simulator, selector, reference and controller: the controller's command reaches the pump
-    only through the selector. Separate processes, or (`composed`) one process and executor.
-    `virtual_rig`: the plant behind a Modbus TCP server and the I/O bridge in front of it, in place
-    of the simulator's DDS topics -- the path a real rig takes. `controller`: a key of
-    CONTROLLERS (the relay identification needs no reference node)."""
-    if controller not in CONTROLLERS:
-        raise LaunchError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
-    if composed and controller != "backstepping":
-        raise LaunchError("the composed graph runs the backstepping controller only")
-    if composed:
-        group.start("hyd_backstepping", "composed", args=["--lockstep"] if lockstep else [])
-        return
-    sim_time = param_args({"use_sim_time": lockstep})
-    if virtual_rig:
-        group.start("hyd_io_bridge", "virtual_rig", param_args({"lockstep": lockstep}))
-        group.start("hyd_io_bridge", "io_bridge", param_args({"lockstep": lockstep}))
-    else:
-        group.start("hyd_plant_sim", "simulator", param_args({"lockstep": lockstep}))
-    group.start("hyd_io_bridge", "selector", sim_time)
-    if controller != "identification":
-        group.start("hyd_backstepping", "reference", sim_time)
-    start_controller(group, lockstep, controller, controller_params)
+    """Start the graph variant `graph_spec.graph_nodes` defines (see there), one process per
+    node, in its start order."""
+    try:
+        specs = graph_nodes(lockstep, composed, virtual_rig, controller, controller_params)
+    except GraphError as exc:
+        raise LaunchError(str(exc)) from None
+    for spec in specs:
+        start_node(group, spec)
+
+
+def start_node(group: ProcessGroup, spec: NodeSpec):
+    """Start one node of a graph spec as its own process."""
+    return group.start(spec.package, spec.executable, param_args(spec.params), args=spec.args)
 
 
 def start_controller(group: ProcessGroup, lockstep: bool, controller: str,
                      params: Optional[dict] = None):
     """Start one controller process (a key of CONTROLLERS) with `params` overriding its defaults."""
-    return group.start("hyd_backstepping", CONTROLLERS[controller],
-                       param_args({"use_sim_time": lockstep, **(params or {})}))
+    return start_node(group, controller_spec(lockstep, controller, params))
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -106,6 +92,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
           f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}", flush=True)
     results = []
     code = 0
+    default_discovery_to_localhost()  # this process joins the graph too
     rclpy.init()
     session = None
     try:

@@ -237,7 +237,7 @@ def friction_fit(data: BagData, a1: Optional[float] = None, a2: Optional[float] 
         raise BagError("friction needs p_B in the samples (this rig has no p_B sensor)")
     n_win = int(round(window / (PERIOD_NS * 1e-9)))
     need = max(1, int(round(min_duration / window)))
-    vs, fs = [], []
+    vs, fs, counts = [], [], []
     for a, b in segments_of_stamps(list(s.stamp)):
         t = (s.stamp[a:b] - s.stamp[a]) * 1e-9
         force = s.p_a[a:b] * a1 - s.p_b[a:b] * a2 - s.p_l[a:b] * a1
@@ -251,8 +251,19 @@ def friction_fit(data: BagData, a1: Optional[float] = None, a2: Optional[float] 
             if run and (not math.isfinite(v) or abs(v - run[0][0]) > tolerance * abs(run[0][0])):
                 if len(run) >= need + 2 and run[0][0] > min_speed:
                     inner = run[1:-1]          # drop the edges: they may hold an acceleration
-                    vs.append(float(np.mean([w[0] for w in inner])))
-                    fs.append(float(np.mean([w[1] for w in inner])))
+                    v_run = float(np.mean([w[0] for w in inner]))
+                    f_run = float(np.mean([w[1] for w in inner]))
+                    if vs and abs(v_run - vs[-1]) <= tolerance * abs(vs[-1]):
+                        # the same plateau, interrupted (a window spoilt by a re-sent or
+                        # reordered sample): one point, weighted by its windows
+                        k = counts[-1]
+                        vs[-1] = (vs[-1] * k + v_run * len(inner)) / (k + len(inner))
+                        fs[-1] = (fs[-1] * k + f_run * len(inner)) / (k + len(inner))
+                        counts[-1] = k + len(inner)
+                    else:
+                        vs.append(v_run)
+                        fs.append(f_run)
+                        counts.append(len(inner))
                 run = []
             if math.isfinite(v):
                 run.append((v, f))

@@ -57,9 +57,23 @@ def _request_stop(signum, frame) -> None:
     STOP.set()
 
 
+DISCOVERY_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+DISCOVERY_DEFAULT = "LOCALHOST"
+
+
+def default_discovery_to_localhost() -> str:
+    """Discovery range for this process: $ROS_AUTOMATIC_DISCOVERY_RANGE if the operator set it
+    (SUBNET for a rig PC on the lab network), else LOCALHOST -- a graph that drives 157 kN must not
+    pick up commands from a colleague's machine by default (Jazzy's own default is SUBNET).
+    Read by the middleware at rclpy.init, so it must be called before that."""
+    return os.environ.setdefault(DISCOVERY_ENV, DISCOVERY_DEFAULT)
+
+
 def init_with_signal_stop(args=None) -> None:
-    """rclpy.init without rclpy's signal handlers; SIGINT and SIGTERM set STOP instead."""
+    """rclpy.init without rclpy's signal handlers; SIGINT and SIGTERM set STOP instead.
+    Discovery defaults to localhost (default_discovery_to_localhost)."""
     from rclpy.signals import SignalHandlerOptions
+    default_discovery_to_localhost()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)

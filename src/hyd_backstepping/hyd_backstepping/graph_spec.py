@@ -1,0 +1,81 @@
+"""Which nodes make up the hyd-rig graph, with which parameters -- one definition for every launcher.
+
+The process launcher (`ros2 run hyd_backstepping graph`, the main job, the tests) and the launch
+file for native installs (`ros2 launch hyd_backstepping hyd_rig.launch.py`) both start exactly the
+nodes `graph_nodes` lists. Parameter *defaults* are not here: each node reads them from the
+config files (config/*.yaml, installed to share/hyd_msgs_util/config/); a spec carries only what
+the chosen graph variant changes (lockstep, the Modbus port of a virtual rig, ...). No rclpy import,
+so that a launch file can use it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Optional
+
+CONTROLLERS = {"backstepping": "controller", "pid": "pid_controller",
+               "identification": "identification"}
+"""Controller choices -> hyd_backstepping executables (one runs at a time: all of them publish
+/hyd/control/pump_voltage)."""
+
+
+class GraphError(ValueError):
+    """A graph variant that cannot be built (unknown controller, impossible combination)."""
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph: `ros2 run <package> <executable> --ros-args -p k:=v ...`."""
+
+    package: str
+    executable: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+    args: tuple[str, ...] = ()
+    """Plain command-line arguments before --ros-args (the composed process's --lockstep)."""
+
+    @property
+    def name(self) -> str:
+        return self.executable
+
+
+def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: bool = False,
+                controller: str = "backstepping", controller_params: Optional[dict] = None,
+                recorder_params: Optional[dict] = None) -> list[NodeSpec]:
+    """The nodes of one graph variant, in start order.
+
+    Simulator (or `virtual_rig`: the plant behind a Modbus TCP server and the I/O bridge in front
+    of it, the path a real rig takes), selector, reference and controller -- the controller's
+    command reaches the pump only through the selector. `composed`: simulator, reference and
+    backstepping controller in one process and executor. `controller`: a key of CONTROLLERS (the
+    relay identification needs no reference node). `recorder_params`: record the run (the
+    recorder starts first, so that it has matched the publishers before anything moves)."""
+    if controller not in CONTROLLERS:
+        raise GraphError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
+    if composed and (controller != "backstepping" or virtual_rig):
+        raise GraphError("the composed graph runs the simulator and the backstepping controller only")
+    nodes: list[NodeSpec] = []
+    if recorder_params is not None:
+        nodes.append(NodeSpec("hyd_msgs_util", "recorder", dict(recorder_params)))
+    if composed:
+        nodes.append(NodeSpec("hyd_backstepping", "composed", {},
+                              ("--lockstep",) if lockstep else ()))
+        return nodes
+    sim_time = {"use_sim_time": lockstep}
+    if virtual_rig:
+        nodes.append(NodeSpec("hyd_io_bridge", "virtual_rig", {"lockstep": lockstep}))
+        nodes.append(NodeSpec("hyd_io_bridge", "io_bridge", {"lockstep": lockstep}))
+    else:
+        nodes.append(NodeSpec("hyd_plant_sim", "simulator", {"lockstep": lockstep}))
+    nodes.append(NodeSpec("hyd_io_bridge", "selector", sim_time))
+    if controller != "identification":
+        nodes.append(NodeSpec("hyd_backstepping", "reference", sim_time))
+    nodes.append(controller_spec(lockstep, controller, controller_params))
+    return nodes
+
+
+def controller_spec(lockstep: bool, controller: str = "backstepping",
+                    params: Optional[dict] = None) -> NodeSpec:
+    """One controller node (a key of CONTROLLERS) with `params` overriding its defaults."""
+    if controller not in CONTROLLERS:
+        raise GraphError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
+    return NodeSpec("hyd_backstepping", CONTROLLERS[controller],
+                    {"use_sim_time": lockstep, **(params or {})})
