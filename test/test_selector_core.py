@@ -17,9 +17,9 @@ def sample(k, x=0.25, p_a=52e5, left=False, right=False):
     return MeasuredSample(k * MS, x, p_a, 2e5, 50e5, 0.0, left, right, x)
 
 
-def running(mode=1):
+def running(mode=1, **limits):
     """A selector in automatic operation, mode `mode`, with a sample and a controller command seen."""
-    sel = Selector(TABLE, SafetyLimits(), 50e5)
+    sel = Selector(TABLE, SafetyLimits(**limits), 50e5)
     sel.on_sample(sample(0), 0, 0.0)
     assert sel.request_mode(mode)[0] == ""
     sel.on_controller(0, 1.0, 0, 0.0)
@@ -107,6 +107,19 @@ def test_controller_watchdog_trips_in_automatic_operation():
     sel.on_sample(sample(60), 60 * MS, 0.060)
     act = sel.tick(60 * MS, 0.060)                          # 59 ms without a command > 50 ms
     assert act is not None and act.u == 0.0 and "watchdog" in sel.cause
+
+
+def test_watchdog_names_missing_samples_when_the_controller_answered_every_one():
+    sel = running(sample_timeout_s=0.1)   # as configured: the 50 ms controller watchdog is first
+    for k in range(1, 20):
+        sel.on_sample(sample(k), k * MS, k * 1e-3)
+        sel.on_controller(k * MS, 1.0, k * MS + MS // 2, k * 1e-3 + 5e-4)
+        assert sel.tick(k * MS + MS // 2, k * 1e-3 + 5e-4) is None
+    # the plant is gone: no sample, so nothing for the controller to answer
+    assert sel.tick(69 * MS, 0.069) is None
+    act = sel.tick(70 * MS, 0.070)
+    assert act is not None and act.u == 0.0
+    assert sel.cause.startswith("no sample for 51 ms") and "watchdog" in sel.cause, sel.cause
 
 
 def test_wall_watchdog_trips_when_simulated_time_stands_still():

@@ -257,7 +257,13 @@ class RigSession:
     def ensure_running(self) -> None:
         """Reset a latched all-stop (if any) and select the working mode; SessionError if refused."""
         if self.safety.get("stopped") == "True":
-            reply = self._call(self._sel_reset, contract.SELECTOR_RESET_SERVICE, 30.0)
+            for attempt in range(3):
+                reply = self._call(self._sel_reset, contract.SELECTOR_RESET_SERVICE, 30.0)
+                # 'samples are stale' right after a stall of the machine passes by itself: the
+                # selector decides again a moment later (any other refusal stands)
+                if reply.success or "stale" not in reply.message:
+                    break
+                self._pause(0.3)
             if not reply.success:
                 raise SessionError(f"selector refused the reset: {reply.message}")
         reply = self._call(self._sel_mode, contract.SELECTOR_MODE_SERVICE.format(n=WORKING_MODE), 30.0)

@@ -278,6 +278,12 @@ class Selector:
                 self.last.ctrl_time, self.last.ctrl_wall = now_ns, wall  # start the watchdog
                 return None
             if now_ns - ref_t > lim.watchdog_s * 1e9:
+                if self.last.sample_time <= ref_t:
+                    # the controller answered the newest sample: it is the samples that stopped
+                    # (same trip, same time; the cause an operator needs is the missing samples)
+                    return self.all_stop(
+                        f"no sample for {(now_ns - self.last.sample_time) * 1e-6:.0f} ms, so no "
+                        f"controller command either: watchdog")
                 return self.all_stop(f"controller command stale (none for "
                                      f"{(now_ns - ref_t) * 1e-6:.0f} ms): watchdog")
             if wall - ref_w > lim.wall_watchdog_s:

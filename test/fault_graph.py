@@ -1,0 +1,101 @@
+"""Helpers of the fault suite (issue 7): a running graph whose processes a test kills and
+restarts by name, and the checks that the loop runs again afterwards."""
+import os
+import signal
+
+from conftest import node_echo
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from hyd_backstepping.experiment import RigSession
+from hyd_backstepping.main_job import start_node
+from hyd_backstepping.trajectories import load_trajectory_file
+from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util.config_files import config_path
+from hyd_msgs_util.launcher import ProcessGroup
+
+TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
+
+
+class Graph:
+    """A running graph whose processes a test may kill and restart by name."""
+
+    def __init__(self, specs, session_name):
+        self.specs = {s.executable: s for s in specs}
+        self.group = ProcessGroup(env=dict(os.environ), echo=node_echo())
+        for spec in specs:
+            start_node(self.group, spec)
+        self.session = RigSession(session_name)
+        deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        self.pump: list[tuple[int, float]] = []      # (stamp [ns], u [V]) on the actuator topic
+        self.diag: dict[str, dict] = {}              # newest /diagnostics values per node
+        n = self.session.node
+        n.create_subscription(JointState, contract.PUMP_VOLTAGE.name, lambda m: self.pump.append(
+            (messages.ns_from_time(m.header.stamp), m.position[0])), deep)
+        n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, self._on_diag,
+                              contract.DIAGNOSTICS.qos)
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            self.diag[st.name.split(":")[0]] = diagnostics.values_of(st)
+
+    def node(self, name):
+        return next(p for p in reversed(self.group.nodes) if p.name == name)
+
+    def kill(self, name):
+        proc = self.node(name)
+        os.kill(proc.proc.pid, signal.SIGKILL)
+        assert proc.wait(10.0) == -signal.SIGKILL
+        return proc
+
+    def restart(self, name):
+        return start_node(self.group, self.specs[name])
+
+    def others_running(self, *dead):
+        """Every node not named in `dead` (by its newest process) still runs."""
+        newest = {p.name: p for p in self.group.nodes}
+        return {n: p.returncode for n, p in newest.items() if n not in dead and not p.running()}
+
+    def stopped(self):
+        return self.session.safety.get("stopped") == "True"
+
+    def close(self):
+        self.session.close()
+        self.group.stop_all()
+
+
+def wait_stopped(g: Graph, what: str, timeout=10.0):
+    g.session.spin_until(g.stopped, timeout, f"an all-stop after {what}")
+    return g.session.safety.get("cause", "")
+
+
+def run_short(g: Graph, name="poly-10mm-2s"):
+    """Reset, mode 1 and a short trajectory (lockstep): the graph works again."""
+    return g.session.run_trajectory(TRAJ[name], timeout=120.0)
+
+
+def loop_runs_again(g: Graph, attempts: int = 4) -> str:
+    """Real time: reset, mode 1, and the controller's commands drive the pump for 1.5 s without
+    a trip. A trip within that time is repeated (up to `attempts`): in real time on this 2-core
+    VM a stalled process trips the 50 ms watchdogs -- correctly -- now and then (issue 3)."""
+    s = g.session
+    causes = []
+    for _ in range(attempts):
+        s.ensure_running()
+        n = len(g.pump)
+        s._pause(1.5)
+        if not g.stopped():
+            driven = sum(1 for _, u in g.pump[n:] if u != 0.0)
+            assert driven > 500, f"only {driven} controller commands on the pump in 1.5 s"
+            return f"loop running again ({driven} commands in 1.5 s; trips first: {causes or 0})"
+        causes.append(s.safety.get("cause"))
+    raise AssertionError(f"the loop tripped {attempts} times after the restart: {causes}")
+
+
+def first_of_the_stop(pump):
+    """Index of the first command of the final all-zero tail of the actuator topic."""
+    i = len(pump)
+    while i > 0 and pump[i - 1][1] == 0.0:
+        i -= 1
+    return i
