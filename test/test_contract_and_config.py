@@ -38,9 +38,11 @@ def test_sample_without_p_b_round_trips():
     (lambda m: m.position.__setitem__(1, math.nan), "not finite"),
     (lambda m: setattr(m, "position", list(m.position)[:-1]), "values"),
     (lambda m: m.name.__setitem__(0, "x_wrong"), "unknown channel"),
-    (lambda m: setattr(m, "name", [n for n in m.name if n != "p_A"]) or
-     setattr(m, "position", list(m.position)[:-1]), "missing"),
+    (lambda m: setattr(m, "position", [v for n, v in zip(m.name, m.position) if n != "p_A"]) or
+     setattr(m, "name", [n for n in m.name if n != "p_A"]), "missing"),
     (lambda m: m.position.__setitem__(6, 0.5), "end switch"),
+    (lambda m: m.position.__setitem__(1, -1e5), "plausible"),       # p_A below vacuum
+    (lambda m: m.position.__setitem__(0, 42.0), "plausible"),       # x_c 42 m on a 0.5 m stroke
 ])
 def test_malformed_samples_are_refused_with_reason(mutate, words):
     msg = messages.sample_to_msg(sample())

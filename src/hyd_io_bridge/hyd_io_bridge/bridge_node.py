@@ -140,7 +140,7 @@ class BridgeNode(Node):
         self._have = {"valves": False, "load": False}
         self._stop = threading.Event()
         self._last: Optional[RawInputs] = None
-        self._stats = {"transactions": 0, "samples": 0, "errors": 0, "reconnects": 0,
+        self._stats = {"refused_commands": 0, "transactions": 0, "samples": 0, "errors": 0, "reconnects": 0,
                        "stale_polls": 0, "resends": 0}
         self._connected = False
         self._last_error = ""
@@ -158,10 +158,14 @@ class BridgeNode(Node):
         try:
             stamp, u = messages.pump_voltage_from_msg(msg)
         except messages.MessageError as exc:
-            self.get_logger().warning(f"ignoring pump command: {exc}", throttle_duration_sec=1.0)
+            self._refuse(f"pump command refused: {exc}")
+            return
+        problem = self.rmap.output_problem(u=u)
+        if problem:
+            self._refuse(f"pump command refused: {problem}")
             return
         with self._cv:
-            self._u = max(-10.0, min(10.0, u))
+            self._u = u
             self._answers[stamp] = self._u
             while len(self._answers) > 64:
                 self._answers.popitem(last=False)
@@ -171,7 +175,7 @@ class BridgeNode(Node):
         try:
             pattern = messages.valves_from_msg(msg)
         except messages.MessageError as exc:
-            self.get_logger().warning(f"ignoring valve pattern: {exc}", throttle_duration_sec=1.0)
+            self._refuse(f"valve pattern refused: {exc}")
             return
         with self._cv:
             self._pattern = pattern
@@ -181,11 +185,22 @@ class BridgeNode(Node):
         try:
             p = messages.load_pressure_from_msg(msg)
         except messages.MessageError as exc:
-            self.get_logger().warning(f"ignoring load setpoint: {exc}", throttle_duration_sec=1.0)
+            self._refuse(f"load setpoint refused: {exc}")
+            return
+        problem = self.rmap.output_problem(load_pressure=p)
+        if problem:
+            self._refuse(f"load setpoint refused: {problem}")
             return
         with self._cv:
             self._load = p
             self._have["load"] = True
+
+    def _refuse(self, reason: str) -> None:
+        """An actuator command the outputs cannot carry: not written (the last valid one holds),
+        and an all-stop requested -- whoever sends it is not the selector, or is broken."""
+        self._stats["refused_commands"] += 1
+        self.get_logger().error(f"{reason}: all-stop requested", throttle_duration_sec=1.0)
+        self.pub_stop.publish(String(data=f"I/O bridge: {reason}"))
 
     def _outputs(self, answer_step: int, u: Optional[float] = None) -> Optional[list[int]]:
         """The output image (pump voltage `u`, default the newest command), or None while the

@@ -15,6 +15,8 @@ write the outputs, then read the inputs). No rclpy import.
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional
 
@@ -97,6 +99,27 @@ class RegisterMap:
         except KeyError as exc:
             raise RegisterMapError(f"register map: parameter {exc.args[0]} is missing") from None
         return m.check()
+
+    @property
+    def pump_range_v(self) -> float:
+        """Largest |pump voltage| [V] the analog output can represent (full scale = 1 unit)."""
+        return 1.0 / self.unit_per_volt
+
+    @property
+    def load_range_pa(self) -> float:
+        """Largest load pressure setpoint [Pa] the analog output can represent."""
+        return 1.0 / self.unit_per_pa
+
+    def output_problem(self, u: Optional[float] = None, load_pressure: Optional[float] = None) -> str:
+        """'' if the pump voltage [V] / load setpoint [Pa] fit the analog outputs, else why not
+        (an output beyond full scale would be clipped by the converter: a silent wrong value)."""
+        if u is not None and not (math.isfinite(u) and abs(u) <= self.pump_range_v):
+            return f"pump command {u!r} V outside +-{self.pump_range_v:g} V"
+        if load_pressure is not None and not (
+                math.isfinite(load_pressure) and 0.0 <= load_pressure <= self.load_range_pa):
+            return (f"load setpoint {load_pressure / PA_PER_BAR!r} bar outside "
+                    f"[0, {self.load_range_pa / PA_PER_BAR:g}] bar")
+        return ""
 
     def check(self) -> "RegisterMap":
         ins = range(self.input_address, self.input_address + len(INPUTS))

@@ -199,7 +199,7 @@ class Selector:
             return "manual command not finite", self.all_stop(f"non-finite manual command ({u})")
         if abs(u) > self.limits.u_max:
             reason = f"manual command {u:+.2f} V outside +-{self.limits.u_max:g} V"
-            self._event("refused", reason)
+            self._event("refused", f"refused: {reason}")
             return reason, None
         self.u_manual = u
         if self.manual and not (self.stopped or self.returning):

@@ -159,7 +159,7 @@ class SelectorNode(Node):
             s = messages.sample_from_msg(msg)
         except messages.MessageError as exc:
             self._counts["bad_inputs"] += 1
-            self._stop(f"bad sample: {exc}")
+            self._stop(str(exc))  # "bad sample: <why>"
             return
         self._emit(self.sel.on_sample(s, self._now(), time.monotonic()))
 

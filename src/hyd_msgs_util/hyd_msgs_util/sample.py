@@ -29,6 +29,16 @@ SAMPLE_UNITS: dict[str, str] = {
 }
 
 
+PLAUSIBLE: dict[str, tuple[float, float]] = {
+    X: (-10.0, 10.0), X_RAW: (-10.0, 10.0),          # m: a 0.5 m stroke, any encoder offset
+    P_A: (0.0, 1000e5), P_B: (0.0, 1000e5), P_L: (0.0, 1000e5),   # Pa abs: below vacuum or
+    ALPHA: (-0.05, 0.05),                            # beyond 1000 bar is a sensor fault;
+}                                                    # m: the control cylinder has +-17.7 mm
+"""Readings outside these bounds cannot come from this rig's sensors: a broken sensor, cable or
+sender, never a measurement. (The selector's own limits -- 250 bar, end switches -- are tighter
+and act on plausible readings.)"""
+
+
 class SampleError(ValueError):
     """A message or value that is not a valid measured sample (the text says which channel, why)."""
 
@@ -73,7 +83,7 @@ def sample_from_channels(stamp_ns: int, names: list[str] | tuple[str, ...],
     """Build a sample from parallel name/value lists; raise SampleError if anything is off.
 
     Refuses: a length mismatch, an unknown or repeated channel, a missing required channel, a
-    non-finite value, an end switch that is not 0 or 1. Order of the channels does not matter.
+    non-finite or implausible value (PLAUSIBLE), an end switch that is not 0 or 1. Order of the channels does not matter.
     """
     if len(names) != len(values):
         raise SampleError(f"{len(names)} channel names but {len(values)} values")
@@ -86,6 +96,10 @@ def sample_from_channels(stamp_ns: int, names: list[str] | tuple[str, ...],
         v = float(value)
         if not math.isfinite(v):
             raise SampleError(f"channel {name!r} is not finite ({v})")
+        lo, hi = PLAUSIBLE.get(name, (-math.inf, math.inf))
+        if not lo <= v <= hi:
+            raise SampleError(f"channel {name!r} = {v:g} {SAMPLE_UNITS[name]} is outside the "
+                              f"plausible [{lo:g}, {hi:g}]: a sensor fault")
         got[name] = v
     missing = [c for c in SAMPLE_CHANNELS if c not in got and c not in OPTIONAL_CHANNELS]
     if missing:
