@@ -73,8 +73,14 @@ class Probe:
         client = AsyncParameterClient(self.node, node_name)
         self.spin_until(lambda: client.services_are_ready(), timeout,
                         f"parameter services of {node_name}")
-        future = client.get_parameters(names)
-        values = self.wait_future(future, timeout, f"get_parameters on {node_name}").values
+        for attempt in range(3):  # a lost reply has been seen under load (see call())
+            future = client.get_parameters(names)
+            try:
+                values = self.wait_future(future, timeout / 3, f"get_parameters on {node_name}").values
+                break
+            except AssertionError:
+                if attempt == 2:
+                    raise
         return {n: Parameter.from_parameter_msg(_named(n, v)).value for n, v in zip(names, values)}
 
     def call(self, srv_type, name: str, request, timeout: float = 10.0):

@@ -126,7 +126,13 @@ def read_parameter_file(path: Path | str, node_name: str) -> dict[str, Any]:
 
 def read_defaults(node_name: str, files: Iterable[str]) -> dict[str, Any]:
     """Merged flat parameters for `node_name` from config files (later files win)."""
-    out: dict[str, Any] = {}
+    return {k: v for k, (v, _) in read_defaults_with_sources(node_name, files).items()}
+
+
+def read_defaults_with_sources(node_name: str, files: Iterable[str]) -> dict[str, tuple[Any, Path]]:
+    """Like read_defaults, with the file each value comes from (for messages naming it)."""
+    out: dict[str, tuple[Any, Path]] = {}
     for name in files:
-        out.update(read_parameter_file(config_path(name), node_name))
+        path = config_path(name)
+        out.update({k: (v, path) for k, v in read_parameter_file(path, node_name).items()})
     return out

@@ -19,7 +19,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from .config_files import ConfigError, read_defaults
+from .config_files import ConfigError, read_defaults_with_sources
 
 
 @dataclass(frozen=True)
@@ -122,16 +122,17 @@ class ParameterBinder:
 
     def __post_init__(self) -> None:
         self._defs = {d.name: d for d in self.defs}
-        defaults = read_defaults(self.node.get_name(), self.config_files)
+        defaults = read_defaults_with_sources(self.node.get_name(), self.config_files)
         files = ", ".join(f"config/{f}" for f in self.config_files)
         for d in self.defs:
             if d.name not in defaults:
                 raise ConfigError(f"{files}: no default for parameter {d.name!r} of node "
                                   f"{self.node.get_name()}")
-            default = d.coerce(defaults[d.name])
+            value, source = defaults[d.name]
+            default = d.coerce(value)
             problem = d.problem(default)
             if problem:
-                raise ConfigError(f"{files}: {problem}")
+                raise ConfigError(f"{source}: key {d.name}: {problem}")
             try:
                 p = self.node.declare_parameter(d.name, default, d.descriptor())
             except (InvalidParameterTypeException, InvalidParameterValueException,
