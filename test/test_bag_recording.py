@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 
 from conftest import node_echo
 from hyd_backstepping.experiment import RigSession
@@ -36,6 +37,31 @@ def start_recorder(group, out: Path, **params):
                       param_args({"output_dir": str(out), **params}))
     assert rec.wait_for_output("recording", 20.0), rec.output()
     return rec
+
+
+class recorder_counts:
+    """Messages of `topic` each running recorder has written, by bag, from its diagnostics."""
+
+    def __init__(self, topic: str):
+        from rig_testing import Probe
+        self.topic, self.counts, self.errors = topic, {}, {}
+        self.probe = Probe("recorder_counts")
+        self.probe.collect(contract.DIAGNOSTICS, DiagnosticArray, callback=self._on)
+
+    def _on(self, msg):
+        for st in msg.status:
+            if st.name.startswith("recorder:"):
+                v = diagnostics.values_of(st)
+                where = str(Path(v["bag"]).parent)  # the bag's own path moves on with each part
+                self.counts[where] = int(v.get(f"{self.topic} written", "0"))
+                self.errors[where] = v.get("error", "")
+
+    def wait(self, cond, timeout: float) -> None:
+        try:
+            self.probe.spin_until(lambda: cond(self.counts), timeout,
+                                  f"recorders to write {self.topic}")
+        finally:
+            self.probe.close()
 
 
 def the_bag(out: Path) -> Path:
@@ -144,7 +170,10 @@ def test_a_killed_recorder_leaves_closed_parts_and_says_what_is_lost(ros, tmp_pa
                                **{"split.max_duration_s": 0.0})
         sim = group.start("hyd_plant_sim", "simulator", param_args({"lockstep": False}))
         assert sim.wait_for_output("simulated rig up", 20.0)
-        time.sleep(7.0)
+        # until both have written >= 7 s of samples (by their own count): a fixed sleep left
+        # too little in the unsplit part for a complete chunk on a loaded CI machine
+        written = recorder_counts(contract.SAMPLE.name)
+        written.wait(lambda c: len(c) == 2 and min(c.values()) >= 7000, 60.0)
         for r in (rec, whole):
             r.send(signal.SIGKILL)
             r.wait(5.0)
@@ -166,6 +195,44 @@ def test_a_killed_recorder_leaves_closed_parts_and_says_what_is_lost(ros, tmp_pa
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert "LOST:" in out.stdout and contract.SAMPLE.name in out.stdout
+
+
+def test_a_full_disk_stops_the_recording_says_why_and_leaves_what_was_written(ros, tmp_path):
+    """A size quota (RLIMIT_FSIZE: writes beyond it fail with EFBIG, as on a full disk): the
+    recorder stops writing, reports the error on /diagnostics, exits 1 naming it; the bag is
+    readable up to the fault and the reader says what is lost."""
+    import resource
+    quota = 1_500_000  # bytes: one complete 1 MiB chunk fits, the second does not
+    out = tmp_path / "quota"
+    exe = find_executable("hyd_msgs_util", "recorder")
+    topics = f"{contract.SAMPLE.name},{contract.GROUND_TRUTH.name}"
+    rec = subprocess.Popen(
+        [str(exe), "--ros-args", *param_args({"output_dir": str(out), "topics": topics,
+                                             "split.max_duration_s": 0.0})],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (quota, quota)))
+    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
+    try:
+        sim = group.start("hyd_plant_sim", "simulator", param_args({"lockstep": False}))
+        assert sim.wait_for_output("simulated rig up", 20.0)
+        counts = recorder_counts(contract.SAMPLE.name)
+        counts.wait(lambda c: any(counts.errors.values()), 60.0)
+        error = next(e for e in counts.errors.values() if e)
+        rec.send_signal(signal.SIGINT)
+        text, _ = rec.communicate(timeout=30)
+    finally:
+        if rec.poll() is None:
+            rec.kill()
+        group.stop_all()
+    print(f"\n  recorder: {error[:120]}")
+    assert "File too large" in error or "No space" in error, error
+    assert rec.returncode == 1, text
+    assert "ended incomplete" in text and "Traceback" not in text, text
+    data = read(the_bag(out))
+    assert data.lost and "recovered" in data.lost[0], data.lost
+    s = sample_arrays(data)
+    assert len(s.stamp) > 1000 and np.all(np.diff(s.stamp) > 0)
+    print(f"  read back: {len(s.stamp)} samples; lost: {data.lost[0][:100]}")
 
 
 def test_missing_and_foreign_bags_get_a_clear_error(tmp_path):

@@ -1,7 +1,8 @@
 """The standard `main()` of a hyd-rig node: init, build, spin, clean shutdown, clear exit codes.
 
 Exit codes: 0 after SIGINT/SIGTERM or a normal end, 2 for a configuration error (the message names
-the file and key), 1 for anything unexpected. Signals: rclpy's own handlers shut the context down
+the file and key), 1 for anything unexpected or work left incomplete (a node's `failed`, e.g. a
+recording cut by a full disk). Signals: rclpy's own handlers shut the context down
 *and* raise KeyboardInterrupt inside whatever callback runs (a half-done publish, a FATAL log);
 instead, `init_with_signal_stop` installs handlers for SIGINT and SIGTERM that only ask the spin
 loop to end, and the node is torn down after its last callback has finished.
@@ -121,6 +122,12 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None,
             close = getattr(node, "close", None)
             if close is not None:
                 close()
+            failed = getattr(node, "failed", "")
+            if failed and code == EXIT_OK:
+                # a node whose work is incomplete (a recording cut by a full disk) must not
+                # look like a clean run to whoever started it
+                print(f"{name}: ended incomplete: {failed}", file=sys.stderr, flush=True)
+                code = EXIT_FAILURE
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -152,9 +152,21 @@ class RecorderNode(Node):
             self.get_clock().now().to_msg(),
             diagnostics.status(f"{NODE_NAME}: bag recording", level, message, values)))
 
+    @property
+    def failed(self) -> str:
+        """Why the recording is incomplete ('' if it is not): the process then exits with 1."""
+        return self._error
+
     def close(self) -> None:
-        self.writer.close()
         total = sum(n.written for n in self.writer.counts.values())
+        try:
+            self.writer.close()
+        except Exception as exc:  # noqa: BLE001 -- the disk that refused the data refuses the end too
+            self._error = self._error or f"closing the bag failed: {exc!r}"
+            self.get_logger().error(
+                f"bag NOT closed cleanly ({exc!r}): {total} messages written before the fault; "
+                f"`hyd_bag summary {self.writer.path}` recovers what is readable")
+            return
         self.get_logger().info(f"bag closed: {total} messages in {', '.join(map(str, self.writer.parts))}")
 
 
