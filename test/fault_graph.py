@@ -30,6 +30,7 @@ class Graph:
         deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.pump: list[tuple[int, float]] = []      # (stamp [ns], u [V]) on the actuator topic
         self.diag: dict[str, dict] = {}              # newest /diagnostics values per node
+        self.runs: list = []                         # trajectory results a test kept
         n = self.session.node
         n.create_subscription(JointState, contract.PUMP_VOLTAGE.name, lambda m: self.pump.append(
             (messages.ns_from_time(m.header.stamp), m.position[0])), deep)

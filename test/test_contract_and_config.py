@@ -41,7 +41,7 @@ def test_sample_without_p_b_round_trips():
     (lambda m: setattr(m, "position", [v for n, v in zip(m.name, m.position) if n != "p_A"]) or
      setattr(m, "name", [n for n in m.name if n != "p_A"]), "missing"),
     (lambda m: m.position.__setitem__(6, 0.5), "end switch"),
-    (lambda m: m.position.__setitem__(1, -1e5), "plausible"),       # p_A below vacuum
+    (lambda m: m.position.__setitem__(1, -5e5), "plausible"),       # p_A 5 bar below vacuum
     (lambda m: m.position.__setitem__(0, 42.0), "plausible"),       # x_c 42 m on a 0.5 m stroke
 ])
 def test_malformed_samples_are_refused_with_reason(mutate, words):

@@ -84,7 +84,7 @@ def test_selector_stops_or_refuses_on_every_bad_input_and_never_passes_one_on(pr
     stamp = 1_000_000
     cases = []
     for label, m in variants(good_sample(stamp), {"p_A 300 bar": [0.25, 300e5, 2e5, 50e5, 0, 0, 0, 0.37],
-                                                  "p_A below vacuum": [0.25, -1e5, 2e5, 50e5, 0, 0, 0, 0.37]}):
+                                                  "p_A below vacuum": [0.25, -5e5, 2e5, 50e5, 0, 0, 0, 0.37]}):
         cases.append((contract.SAMPLE.name, f"sample {label}", m, "stop"))
     for label, m in variants(messages.pump_voltage_msg(1.0, stamp), {"50 V": [50.0]}):
         cases.append((contract.CONTROL_COMMAND.name, f"controller {label}", m, "stop"))
@@ -187,12 +187,17 @@ def test_reference_and_identification_ignore_bad_samples(processes, probe):
     cmds = probe.collect(contract.CONTROL_COMMAND, JointState)
     pub_s = probe.publisher(contract.SAMPLE, JointState)
     pub_safety = probe.publisher(contract.SAFETY_STATE, DiagnosticStatus)
-    stamp = 1_000_000_000
-    for k in range(200):
-        pub_s.publish(good_sample(stamp + k * 1_000_000))
-        probe.spin_for(0.001)
-    probe.spin_until(lambda: len(refs) > 100, 10.0, "references for good samples")
-    for _, m in variants(good_sample(stamp + 300_000_000), {"alpha 1 m": [0.25, 52e5, 2e5, 50e5, 1.0, 0, 0, 0.37]}):
+    stamp, k = 1_000_000_000, [0]
+
+    def feed_until_referenced():
+        # samples until references come back (the first ones may precede discovery)
+        for _ in range(10):
+            pub_s.publish(good_sample(stamp + k[0] * 1_000_000))
+            k[0] += 1
+            probe.spin_for(0.001)
+        return len(refs) > 100 and len(cmds) > 100   # both nodes answer good samples
+    probe.spin_until(feed_until_referenced, 20.0, "references and identification answers")
+    for _, m in variants(good_sample(stamp + (k[0] + 100) * 1_000_000), {"alpha 1 m": [0.25, 52e5, 2e5, 50e5, 1.0, 0, 0, 0.37]}):
         pub_s.publish(m)
         probe.spin_for(0.02)
     # a safety state without the keys, and one with nonsense values

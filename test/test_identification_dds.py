@@ -31,6 +31,11 @@ from hyd_msgs_util.launcher import ProcessGroup
 TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
 TEST_SET = load_yaml(config_path("trajectories.yaml"))["test_set"]
 DEFAULTS = read_defaults(ident.NODE_NAME, ["identification.yaml"])
+# The default run sweeps four neighbouring positions (the configured nine over the stroke take a
+# minute of the 10-minute budget: HYD_TEST_FULL=1, baseline_job, and ROS-free in
+# test_relay_identification); the fits over positions need four.
+SWEEP = (DEFAULTS["positions"] if os.environ.get("HYD_TEST_FULL") == "1"
+         else [0.15, 0.20, 0.25, 0.30])
 PERIOD_NS = 1_000_000
 
 
@@ -39,7 +44,7 @@ def rig(ros, tmp_path_factory):
     out = tmp_path_factory.mktemp("identification")
     group = ProcessGroup(env=dict(os.environ), echo=node_echo())
     start_graph(group, lockstep=True, controller="identification",
-                controller_params={"output_dir": str(out)})
+                controller_params={"output_dir": str(out), "positions": SWEEP})
     session = RigSession("identification_session")
     try:
         session.wait_for_nodes(["plant_sim", "selector", ident.NODE_NAME])
@@ -59,7 +64,7 @@ def test_sweep_converges_everywhere_and_matches_the_true_limit_cycle(rig):
         session.rec.recording = False
     assert result["state"] == "done", result["reason"]
     positions = result["positions"]
-    assert [p["position_m"] for p in positions] == pytest.approx(DEFAULTS["positions"])
+    assert [p["position_m"] for p in positions] == pytest.approx(SWEEP)
     stamps = np.array(sorted(session.rec.truth))
     x_true = np.array([session.rec.truth[s] for s in stamps])
     t = stamps * 1e-9
@@ -108,7 +113,7 @@ def test_all_stop_during_a_sweep_stops_it_within_one_period(rig, probe):
     probe.node.create_subscription(String, ident.PROGRESS_TOPIC, lambda m: progress.append(m.data),
                                    ident.LATCHED)
     # positions are a live parameter: a short sweep starting where the last one ended
-    res = probe.set_parameters(ident.NODE_NAME, {"positions": [0.45, 0.40]})
+    res = probe.set_parameters(ident.NODE_NAME, {"positions": [SWEEP[-1], SWEEP[-1] - 0.05]})
     assert res[0].successful, res[0].reason
     res = probe.set_parameters(ident.NODE_NAME, {"positions": [0.45, 0.9]})
     assert not res[0].successful and "stroke" in res[0].reason
@@ -149,7 +154,7 @@ def test_ziegler_nichols_pid_from_the_result_is_stable_on_the_test_set(rig):
         pid.wait_for_graph()
         pid.prepare_rig(LOAD_PRESSURE)
         assert float(pid.rec.controller["gain_kp"]) == pytest.approx(
-            yaml.safe_load((out / "full_sweep.yaml").read_text())["positions"][4]
+            yaml.safe_load((out / "full_sweep.yaml").read_text())["positions"][SWEEP.index(0.25)]
             ["ziegler_nichols"]["PID"]["kp_v_per_m"])
         print()
         # two of the test set over DDS (the whole set runs ROS-free in test_pid_core and in

@@ -1,5 +1,6 @@
 """The closed loop through the virtual rig, a real Modbus TCP server on loopback, and the I/O
-bridge (issue 4): the backstepping test set still within 0.1 mm."""
+bridge (issue 4): the backstepping test set still within 0.1 mm (by default its two shortest
+trajectories; HYD_TEST_FULL=1 for all four)."""
 import os
 
 import pytest

@@ -79,3 +79,14 @@ def test_virtual_rig_image_steps_only_on_an_answer_to_its_step():
     assert inp.step == 300
     assert inp.x_raw - 0.1234 > 0.25 + 1e-3                                    # it moved forward
     assert inp.x_raw == pytest.approx(sim.last_sample.x_raw)
+
+
+def test_outputs_beyond_full_scale_are_named_not_clipped():
+    """Table 11: 1/10 unit per volt, 1/315 unit per bar, full scale 1 unit -> +-10 V, 0..315 bar.
+    A value the converter would clip is a problem the bridge refuses (never written)."""
+    assert RMAP.pump_range_v == pytest.approx(10.0) and RMAP.load_range_pa == pytest.approx(315e5)
+    assert RMAP.output_problem(u=10.0) == "" and RMAP.output_problem(load_pressure=50e5) == ""
+    for u in (10.01, -11.0, float("nan"), float("inf")):
+        assert "outside" in RMAP.output_problem(u=u)
+    for p in (-1e5, 316e5, float("nan")):
+        assert "outside" in RMAP.output_problem(load_pressure=p)

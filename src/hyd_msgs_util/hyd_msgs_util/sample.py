@@ -31,9 +31,11 @@ SAMPLE_UNITS: dict[str, str] = {
 
 PLAUSIBLE: dict[str, tuple[float, float]] = {
     X: (-10.0, 10.0), X_RAW: (-10.0, 10.0),          # m: a 0.5 m stroke, any encoder offset
-    P_A: (0.0, 1000e5), P_B: (0.0, 1000e5), P_L: (0.0, 1000e5),   # Pa abs: below vacuum or
-    ALPHA: (-0.05, 0.05),                            # beyond 1000 bar is a sensor fault;
-}                                                    # m: the control cylinder has +-17.7 mm
+    # Pa abs: a chamber near vacuum reads a little below 0 through sensor noise and the ADC (one
+    # count of 315 bar / 2^15 is 961 Pa: seen on p_B), but not a bar below it nor beyond 1000 bar
+    P_A: (-1e5, 1000e5), P_B: (-1e5, 1000e5), P_L: (-1e5, 1000e5),
+    ALPHA: (-0.05, 0.05),                            # m: the control cylinder has +-17.7 mm
+}
 """Readings outside these bounds cannot come from this rig's sensors: a broken sensor, cable or
 sender, never a measurement. (The selector's own limits -- 250 bar, end switches -- are tighter
 and act on plausible readings.)"""
