@@ -115,3 +115,25 @@ def test_model_mismatch_stays_within_the_requirement():
     c = BacksteppingController(PRM, GAINS, 1e-3, OBS)
     r = run(TRAJ["poly-10mm-2s"], c, PRM, SensorConfig(), plant_prm=plant)
     assert r.max_error < 100e-6, r.summary()
+
+
+def test_reference_buffer_after_a_clock_restart_keeps_only_points_of_the_new_clock():
+    """A reset 120 ms into a graph's life: the old run's points for stamps 0..140 ms lie on the new
+    clock's grid and within its horizon, but are the old run's x_d (here 0.250 m, the new run
+    starts at 0.248 m) -- they must not be taken for the new run's."""
+    from hyd_backstepping.tracking import ReferenceBuffer
+    ms = 1_000_000
+    refs = ReferenceBuffer()
+    for k in range(20, 141):                    # old clock: sent 20 periods ahead of sample k-20
+        refs.add(k * ms, (0.250, 0.0, 0.0, 0.0))
+    mark = refs.seq                             # the old clock's last sample (120 ms) taken
+    refs.add(20 * ms, (0.248, 0.0, 0.0, 0.0))   # the new clock's first point arrives early
+    refs.keep_clock(0, ms, 1000 * ms, arrived_after=mark)
+    assert refs.exact(20 * ms) == (0.248, 0.0, 0.0, 0.0)
+    assert all(refs.exact(k * ms) is None for k in range(0, 141) if k != 20)
+    # without the arrival mark the old points would pass for the new clock's (the bug)
+    old = ReferenceBuffer()
+    for k in range(20, 141):
+        old.add(k * ms, (0.250, 0.0, 0.0, 0.0))
+    old.keep_clock(0, ms, 1000 * ms)
+    assert old.exact(30 * ms) == (0.250, 0.0, 0.0, 0.0)

@@ -144,8 +144,10 @@ def test_controller_ignores_bad_samples_and_references_and_sends_only_finite_com
             pub_r.publish(messages.reference_msg((0.25, 0.0, 0.0, 0.0), stamp))
             pub_s.publish(good_sample(stamp))
             probe.spin_for(0.001)
-    feed(300)
-    probe.spin_until(lambda: len(cmds) > 100, 10.0, "the controller answering")
+    def answering():
+        feed(20)   # until it answers: the first pairs may go out before discovery matched
+        return len(cmds) > 100
+    probe.spin_until(answering, 30.0, "the controller answering")
     bad = [("sample", m) for _, m in variants(good_sample(last[0] + 1_000_000),
                                               {"x 42 m": [42.0, 52.2e5, 1.98e5, 50e5, 0, 0, 0, 42.1]})]
     bad += [("reference", m) for _, m in variants(
@@ -158,8 +160,11 @@ def test_controller_ignores_bad_samples_and_references_and_sends_only_finite_com
         pub_st.publish(String(data=text))
         feed(5)
     n = len(cmds)
-    feed(200)
-    probe.spin_until(lambda: len(cmds) > n + 100, 10.0, "answers to good samples after the faults")
+
+    def answering_again():
+        feed(20)
+        return len(cmds) > n + 100
+    probe.spin_until(answering_again, 30.0, "answers to good samples after the faults")
     probe.spin_for(1.2)  # the next diagnostics report
 
     def report():

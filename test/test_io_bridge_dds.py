@@ -65,6 +65,7 @@ def test_test_set_through_modbus_within_0_1_mm(modbus_graph, name):
         r = session.run_trajectory(TRAJ[name])
     if r.max_error >= 100e-6 and os.environ.get("HYD_TEST_PLOTS"):
         from hyd_backstepping.experiment import plot_result
+        os.makedirs(os.environ["HYD_TEST_PLOTS"], exist_ok=True)
         plot_result(r, os.path.join(os.environ["HYD_TEST_PLOTS"], f"modbus-{name}.png"))
     assert r.max_error < 100e-6, r.line()
     assert r.max_u <= 10.0 and r.faults == 0, r.line()

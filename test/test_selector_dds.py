@@ -132,7 +132,7 @@ def test_all_stop_within_one_period_latched_and_reset_rules(processes, probe):
     late = Probe("late_subscriber")
     try:
         got = late.collect(contract.SAFETY_STATE, DiagnosticStatus)
-        late.spin_until(lambda: got, 5.0, "the latched state")
+        late.spin_until(lambda: got, 20.0, "the latched state")  # discovery first, under load
         assert diagnostics.values_of(got[-1])["stopped"] == "True"
     finally:
         late.close()

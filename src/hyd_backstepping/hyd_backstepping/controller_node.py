@@ -216,7 +216,16 @@ class ControllerNode(Node):
                 # held for the old clock are worthless, the observers start again
                 self.get_logger().info("sample clock restarted (simulator reset): observers restart")
                 self.ctrl.reset()
-                self.refs.keep_clock(s.stamp_ns, self.period_ns, RESTART_HORIZON_NS)
+                # Only points that arrive from now on belong to the new clock. Points held from
+                # before -- even ones that came after the old clock's last sample, sent ahead of
+                # it -- are the old run's x_d at stamps the new run reaches again when the old one
+                # was short (a reset early in a graph's life, or after a rig restart): taken, or
+                # extrapolated to the first new samples, they kicked the first observer-restarted
+                # commands to 10 V (seen through the Modbus path, 160 um). This sample waits for
+                # its own point; a point of the new clock that came before it is missed, and the
+                # samples up to the next one are served by carrying that next point back.
+                self.refs.keep_clock(s.stamp_ns, self.period_ns, RESTART_HORIZON_NS,
+                                     arrived_after=self.refs.seq)
                 self._pending = None
         self._last_stamp = s.stamp_ns
         self._last_sample = s

@@ -15,23 +15,36 @@ class ReferenceBuffer:
     def __init__(self, keep: int = 256):
         self.keep = keep
         self._points: "OrderedDict[int, RefPoint]" = OrderedDict()
+        self._arrived: dict[int, int] = {}   # stamp -> arrival number (see `seq`)
+        self.seq = 0
+        """Arrival number of the newest point (counts every add)."""
 
     def clear(self) -> None:
         self._points.clear()
+        self._arrived.clear()
 
     def add(self, stamp_ns: int, point: RefPoint) -> None:
+        self.seq += 1
         self._points[stamp_ns] = point
+        self._arrived[stamp_ns] = self.seq
         self._points.move_to_end(stamp_ns)
         while len(self._points) > self.keep:
-            self._points.popitem(last=False)
+            old, _ = self._points.popitem(last=False)
+            self._arrived.pop(old, None)
 
-    def keep_clock(self, stamp_ns: int, period_ns: int, horizon_ns: int) -> None:
-        """After the rig's clock restarted at `stamp_ns`: keep only points that belong to the new
-        clock -- on its grid and at most `horizon_ns` ahead (points of the new clock may arrive
-        before the first sample of it does)."""
+    def keep_clock(self, stamp_ns: int, period_ns: int, horizon_ns: int,
+                   arrived_after: int = -1) -> None:
+        """After the rig's clock restarted at `stamp_ns`: keep only points that can belong to the
+        new clock -- on its grid, at most `horizon_ns` ahead, and arrived after `arrived_after`
+        (a `seq`). On the stamps alone an old run that was still short -- a reset early in a
+        graph's life, or after the rig process restarted -- passes for the new clock: its points
+        sit at the very stamps the new run starts with (the controller passes the present `seq`:
+        only points from now on)."""
         for s in list(self._points):
-            if (s - stamp_ns) % period_ns or not stamp_ns <= s <= stamp_ns + horizon_ns:
+            if ((s - stamp_ns) % period_ns or not stamp_ns <= s <= stamp_ns + horizon_ns
+                    or self._arrived.get(s, -1) <= arrived_after):
                 del self._points[s]
+                self._arrived.pop(s, None)
 
     def newest(self) -> Optional[int]:
         """Stamp of the newest point, or None."""

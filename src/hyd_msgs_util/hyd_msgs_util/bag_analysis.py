@@ -87,18 +87,29 @@ class TrackingSegment:
         return float(np.max(np.abs(self.x_meas - self.x_ref)))
 
     @property
+    def truth_missing(self) -> int:
+        """Samples of the segment without a recorded true position."""
+        return len(self.t) if self.x_true is None else int(np.sum(np.isnan(self.x_true)))
+
+    @property
     def max_true_error(self) -> float:
-        return float("nan") if self.x_true is None else float(np.max(np.abs(self.x_true - self.x_ref)))
+        """max |x_true - x_d| over the samples whose true position was recorded (nan if none)."""
+        if self.x_true is None or self.truth_missing == len(self.t):
+            return float("nan")
+        return float(np.nanmax(np.abs(self.x_true - self.x_ref)))
 
     @property
     def rms_true_error(self) -> float:
-        return float("nan") if self.x_true is None else float(np.sqrt(np.mean((self.x_true - self.x_ref) ** 2)))
+        if self.x_true is None or self.truth_missing == len(self.t):
+            return float("nan")
+        return float(np.sqrt(np.nanmean((self.x_true - self.x_ref) ** 2)))
 
     def line(self) -> str:
         return (f"{self.name:<16} from stamp {self.start_ns * 1e-9:8.3f} s, {len(self.t)} samples: "
                 f"max |x - x_d| measured {self.max_error * 1e6:7.1f} um, true "
                 f"{self.max_true_error * 1e6:7.1f} um (RMS {self.rms_true_error * 1e6:6.1f} um), "
-                f"max |u| {np.nanmax(np.abs(self.u)) if np.any(np.isfinite(self.u)) else float('nan'):5.2f} V")
+                f"max |u| {np.nanmax(np.abs(self.u)) if np.any(np.isfinite(self.u)) else float('nan'):5.2f} V"
+                + (f" ({self.truth_missing} true samples not in the bag)" if self.truth_missing else ""))
 
     def plot(self, path: Path) -> None:
         import matplotlib
@@ -179,8 +190,10 @@ def tracking_segments(data: BagData) -> list[TrackingSegment]:
         truth = None
         if data.messages.get(contract.GROUND_TRUTH.name):
             tr = _by_stamp(data.messages[contract.GROUND_TRUTH.name], lo, hi, lambda m: m.position[0])
-            if all(st in tr for st in stamps):
-                truth = np.array([tr[st] for st in stamps])
+            if tr:
+                # a true sample the recorder did not get (best effort under load) stays NaN and
+                # is counted -- never filled in
+                truth = np.array([tr.get(st, math.nan) for st in stamps])
         us = _by_stamp(data.messages.get(contract.PUMP_VOLTAGE.name, []), lo, hi,
                        lambda m: m.position[0])
         out.append(TrackingSegment(name, start, (stamps - start) * 1e-9,
