@@ -70,10 +70,23 @@ def test_modes_reach_the_rig_and_manual_takes_precedence(processes, probe):
     if panel.stopped():
         assert panel.reset().success
     for n in (1, 2, 3, 4, 5):
-        assert panel.mode(n).success
         want = list(TABLE.mode(n).pattern)
-        probe.spin_until(lambda: panel.valves and list(panel.valves[-1].data) == want, 5.0,
-                         f"mode {n}'s pattern on the actuator topic")
+        # The real-time simulator's samples stop for > 100 ms when this VM stalls: the selector
+        # then trips (correctly) and holds mode 2. Such a trip is reset and the mode asked again.
+        for attempt in range(3):
+            if panel.stopped():
+                panel.reset()
+                probe.spin_for(0.1)
+            n_valves = len(panel.valves)
+            assert panel.mode(n).success or attempt < 2
+            try:
+                probe.spin_until(lambda: any(list(v.data) == want for v in panel.valves[n_valves:])
+                                 and not panel.stopped(), 5.0,
+                                 f"mode {n}'s pattern on the actuator topic")
+                break
+            except AssertionError:
+                if attempt == 2 or not panel.stopped():
+                    raise
 
         def sim_mode():
             for arr in reversed(diag):
