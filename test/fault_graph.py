@@ -30,7 +30,6 @@ class Graph:
         deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.pump: list[tuple[int, float]] = []      # (stamp [ns], u [V]) on the actuator topic
         self.diag: dict[str, dict] = {}              # newest /diagnostics values per node
-        self.runs: list = []                         # trajectory results a test kept
         n = self.session.node
         n.create_subscription(JointState, contract.PUMP_VOLTAGE.name, lambda m: self.pump.append(
             (messages.ns_from_time(m.header.stamp), m.position[0])), deep)
@@ -76,7 +75,7 @@ def run_short(g: Graph, name="poly-10mm-2s"):
     return g.session.run_trajectory(TRAJ[name], timeout=120.0)
 
 
-def loop_runs_again(g: Graph, attempts: int = 4) -> str:
+def loop_runs_again(g: Graph, attempts: int = 8) -> str:
     """Real time: reset, mode 1, and the controller's commands drive the pump for 1.5 s without
     a trip. A trip within that time is repeated (up to `attempts`): in real time on this 2-core
     VM a stalled process trips the 50 ms watchdogs -- correctly -- now and then (issue 3)."""
@@ -91,6 +90,7 @@ def loop_runs_again(g: Graph, attempts: int = 4) -> str:
             assert driven > 500, f"only {driven} controller commands on the pump in 1.5 s"
             return f"loop running again ({driven} commands in 1.5 s; trips first: {causes or 0})"
         causes.append(s.safety.get("cause"))
+        s._pause(0.5)
     raise AssertionError(f"the loop tripped {attempts} times after the restart: {causes}")
 
 

@@ -31,9 +31,7 @@ def modbus(ros):
                                            ("io_bridge", "no sample")])
 def test_modbus_path_process_killed_stops_and_its_restart_recovers(modbus, victim, words):
     g, s = modbus, modbus.session
-    if not g.runs:   # the graph tracks before the fault (after a fault: its recovery run showed it)
-        r = run_short(g)
-        assert r.max_error < 100e-6, r.line()
+    # (that the graph tracks before any fault: test_io_bridge_dds; after each fault, below)
     g.kill(victim)
     cause = wait_stopped(g, f"{victim} was killed", timeout=15.0)
     assert words in cause, cause
@@ -45,7 +43,6 @@ def test_modbus_path_process_killed_stops_and_its_restart_recovers(modbus, victi
     s.spin_until(lambda: len(g.pump) > n + 200, 30.0, f"samples answered after {victim} restarted")
     assert g.stopped() and all(u == 0.0 for _, u in g.pump[n:])
     r = run_short(g)
-    g.runs.append(r)
     print(f"\n  {victim} SIGKILL -> '{cause}'; after its restart: {r.line()}")
     assert r.max_error < 100e-6, r.line()
     assert g.others_running() == {}

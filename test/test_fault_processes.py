@@ -7,6 +7,7 @@
   and the all-stop stays latched until it is reset. (The Modbus path: test_fault_modbus.py.)
 Figures are printed (pytest -s shows them).
 """
+import numpy as np
 import pytest
 from fault_graph import TRAJ, Graph, first_of_the_stop, loop_runs_again, wait_stopped
 
@@ -61,10 +62,18 @@ def kill_controller_mid_move(g):
     i = first_of_the_stop(g.pump)
     assert 0 < i < len(g.pump) - 1000, "no zero-volt tail on the actuator topic"
     last_cmd, stop = g.pump[i - 1][0], g.pump[i][0]
-    x = s.rec.truth
+    truth = s.rec.truth
+    stamps = np.array(sorted(truth))
+
+    def x(stamp):
+        # the true position at `stamp`, or at the nearest stamp the session's best-effort queue
+        # kept (it may lose one under load)
+        near = int(stamps[np.argmin(np.abs(stamps - stamp))])
+        assert abs(near - stamp) <= 5_000_000, f"no true sample within 5 ms of {stamp}"
+        return truth[near]
     return dict(cause=cause, reaction=(stop - last_cmd) * 1e-9,
-                v=(x[last_cmd] - x[last_cmd - 100_000_000]) / 0.1, x0=x[stop],
-                x1=x[stop + 1_000_000_000], x3=x[stop + 3_000_000_000])
+                v=(x(last_cmd) - x(last_cmd - 100_000_000)) / 0.1, x0=x(stop),
+                x1=x(stop + 1_000_000_000), x3=x(stop + 3_000_000_000))
 
 
 def test_controller_killed_mid_move_trips_the_watchdog_and_the_piston_holds(real_time):

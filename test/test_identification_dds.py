@@ -118,7 +118,9 @@ def test_all_stop_during_a_sweep_zeroes_the_actuators_at_once_and_aborts_it(rig,
     probe.node.create_subscription(String, ident.PROGRESS_TOPIC, lambda m: progress.append(m.data),
                                    ident.LATCHED)
     # positions are a live parameter: a short sweep starting where the last one ended
-    res = probe.set_parameters(ident.NODE_NAME, {"positions": [SWEEP[-1], SWEEP[-1] - 0.05]})
+    # (three positions: the all-stop must find the sweep still running on a slow machine)
+    res = probe.set_parameters(ident.NODE_NAME, {"positions": [SWEEP[-1], SWEEP[-1] - 0.05,
+                                                                SWEEP[-1] - 0.10]})
     assert res[0].successful, res[0].reason
     res = probe.set_parameters(ident.NODE_NAME, {"positions": [0.45, 0.9]})
     assert not res[0].successful and "stroke" in res[0].reason
@@ -127,6 +129,7 @@ def test_all_stop_during_a_sweep_zeroes_the_actuators_at_once_and_aborts_it(rig,
                                    ident.LATCHED)
     probe.spin_for(0.3)
     results.clear()   # the latched result of the first sweep
+    progress.clear()  # and its latched last progress report
     assert probe.call(Trigger, ident.START_SERVICE, Trigger.Request()).success
     probe.spin_until(lambda: progress and "relay" in progress[-1], 60.0, "the relay phase")
     probe.spin_for(0.2)
