@@ -56,7 +56,11 @@ def finite_in_range(msgs, limit=10.0):
 
 # ----------------------------------------------------------------------------- the selector
 def test_selector_stops_or_refuses_on_every_bad_input_and_never_passes_one_on(processes, probe):
-    sel = processes.start("hyd_io_bridge", "selector")
+    # The probe plays the rig with a 5 ms timer; a stall of this process must not pass for a
+    # fault under test: the read-only timeouts are given generously at start-up (this test is
+    # about bad values, test_selector_dds about the timeouts)
+    sel = processes.start("hyd_io_bridge", "selector", param_args(
+        {"safety.sample_timeout_s": 2.0, "safety.wall_watchdog_s": 5.0}))
     assert sel.wait_for_output("selector up", 20.0), sel.output()
     state = probe.collect(contract.SAFETY_STATE, DiagnosticStatus)
     pump = probe.collect(contract.PUMP_VOLTAGE, JointState)

@@ -15,6 +15,8 @@ from hyd_backstepping.graph_spec import NodeSpec, graph_nodes
 from hyd_backstepping.main_job import LOAD_PRESSURE
 from hyd_msgs_util.config_files import config_path, read_parameter_file
 
+pytestmark = pytest.mark.realtime   # not in the default run: see test/pytest.ini
+
 SAFETY = read_parameter_file(config_path("selector.yaml"), "selector")
 PERIOD_S = 1e-3
 # The configured 50 ms controller watchdog / 100 ms sample timeout trip on this 2-core VM's stalls
