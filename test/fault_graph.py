@@ -1,5 +1,6 @@
 """Helpers of the fault suite (issue 7): a running graph whose processes a test kills and
 restarts by name, and the checks that the loop runs again afterwards."""
+import contextlib
 import os
 import signal
 
@@ -9,7 +10,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from hyd_backstepping.experiment import RigSession
-from hyd_backstepping.main_job import start_node
+from hyd_backstepping.main_job import LOAD_PRESSURE, start_node
 from hyd_backstepping.trajectories import load_trajectory_file
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.config_files import config_path
@@ -100,3 +101,15 @@ def first_of_the_stop(pump):
     while i > 0 and pump[i - 1][1] == 0.0:
         i -= 1
     return i
+
+
+@contextlib.contextmanager
+def running_graph(specs, session_name: str):
+    """A Graph of `specs`, up and prepared (50 bar load, mode 1); closed afterwards."""
+    g = Graph(specs, session_name)
+    try:
+        g.session.wait_for_graph()
+        g.session.prepare_rig(LOAD_PRESSURE)
+        yield g
+    finally:
+        g.close()

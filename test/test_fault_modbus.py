@@ -5,26 +5,19 @@ ends; the killed process restarted, the graph recovers without restarting the ot
 reconnects by itself), the all-stop stays latched until reset, and the loop tracks again."""
 import pytest
 from conftest import DOMAIN_ID
-from fault_graph import Graph, run_short, wait_stopped
+from fault_graph import run_short, running_graph, wait_stopped
 
-from hyd_backstepping.graph_spec import NodeSpec, graph_nodes
-from hyd_backstepping.main_job import LOAD_PRESSURE
+from hyd_backstepping.graph_spec import graph_nodes, with_params
 
 PORT = 15400 + DOMAIN_ID
 
 
 @pytest.fixture(scope="module")
 def modbus(ros):
-    specs = graph_nodes(lockstep=True, virtual_rig=True)
-    specs = [NodeSpec(sp.package, sp.executable, {**sp.params, "io.modbus.port": PORT}, sp.args)
-             if sp.executable in ("virtual_rig", "io_bridge") else sp for sp in specs]
-    g = Graph(specs, "fault_session_modbus")
-    try:
-        g.session.wait_for_graph()
-        g.session.prepare_rig(LOAD_PRESSURE)
+    with running_graph(with_params(graph_nodes(lockstep=True, virtual_rig=True),
+                                   ("virtual_rig", "io_bridge"), **{"io.modbus.port": PORT}),
+                       "fault_session_modbus") as g:
         yield g
-    finally:
-        g.close()
 
 
 @pytest.mark.parametrize("victim, words", [("virtual_rig", "Modbus connection lost"),

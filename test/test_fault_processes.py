@@ -9,10 +9,9 @@ Figures are printed (pytest -s shows them).
 """
 import numpy as np
 import pytest
-from fault_graph import TRAJ, Graph, first_of_the_stop, loop_runs_again, wait_stopped
+from fault_graph import TRAJ, first_of_the_stop, loop_runs_again, running_graph, wait_stopped
 
-from hyd_backstepping.graph_spec import NodeSpec, graph_nodes
-from hyd_backstepping.main_job import LOAD_PRESSURE
+from hyd_backstepping.graph_spec import graph_nodes, with_params
 from hyd_msgs_util.config_files import config_path, read_parameter_file
 
 pytestmark = pytest.mark.realtime   # not in the default run: see test/pytest.ini
@@ -30,15 +29,9 @@ SAMPLE_TIMEOUT_S = 3 * SAFETY["safety.sample_timeout_s"]
 @pytest.fixture(scope="module")
 def real_time(ros):
     limits = {"safety.watchdog_s": WATCHDOG_S, "safety.sample_timeout_s": SAMPLE_TIMEOUT_S}
-    specs = [NodeSpec(s.package, s.executable, {**s.params, **limits}) if s.executable == "selector"
-             else s for s in graph_nodes(lockstep=False)]
-    g = Graph(specs, "fault_session_rt")
-    try:
-        g.session.wait_for_graph()
-        g.session.prepare_rig(LOAD_PRESSURE)
+    with running_graph(with_params(graph_nodes(lockstep=False), ("selector",), **limits),
+                       "fault_session_rt") as g:
         yield g
-    finally:
-        g.close()
 
 
 def kill_controller_mid_move(g):

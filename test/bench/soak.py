@@ -30,7 +30,7 @@ import numpy as np
 import rclpy
 
 from hyd_backstepping.experiment import RigSession, SessionError
-from hyd_backstepping.graph_spec import NodeSpec, graph_nodes
+from hyd_backstepping.graph_spec import graph_nodes, with_params
 from hyd_backstepping.main_job import LOAD_PRESSURE, start_node
 from hyd_backstepping.reference_generator import DONE
 from hyd_backstepping.trajectories import load_trajectory_file
@@ -173,9 +173,8 @@ def main(argv=None) -> int:
                 "topics": ",".join(t.name for t in TOPICS), "split.max_duration_s": 60.0}
     # the simulator publishes no ground truth: nobody here needs it, and a 1 kHz topic less
     # leaves the two cores to the loop (the soak measures the graph, not an evaluator)
-    specs = [NodeSpec(s.package, s.executable, {**s.params, "publish_ground_truth": False}, s.args)
-             if s.executable in ("simulator", "composed") else s
-             for s in graph_nodes(lockstep=False, composed=opts.composed, recorder_params=recorder)]
+    specs = with_params(graph_nodes(lockstep=False, composed=opts.composed, recorder_params=recorder),
+                        ("simulator", "composed"), publish_ground_truth=False)
     log(f"{opts.minutes:g} min, real time, {', '.join(s.executable for s in specs)}; "
         f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}")
     rss: dict = {}

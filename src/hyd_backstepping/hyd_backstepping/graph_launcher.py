@@ -27,7 +27,7 @@ from typing import Optional, Sequence
 from hyd_msgs_util.launcher import LaunchError, ProcessGroup
 
 from .graph_spec import CONTROLLERS, GraphError, graph_nodes
-from .main_job import start_node
+from .main_job import add_graph_arguments, start_node
 
 
 def _interrupt(signum, frame) -> None:
@@ -36,12 +36,7 @@ def _interrupt(signum, frame) -> None:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--lockstep", action="store_true",
-                        help="simulated time: the plant advances one period per command")
-    parser.add_argument("--virtual-rig", action="store_true",
-                        help="the plant behind Modbus TCP and the I/O bridge (the real rig's path)")
-    parser.add_argument("--composed", action="store_true",
-                        help="simulator, reference and controller in one process (less CPU)")
+    add_graph_arguments(parser)
     parser.add_argument("--controller", choices=sorted(CONTROLLERS), default="backstepping")
     parser.add_argument("--record", metavar="DIR", default="",
                         help="record the graph's topics into a bag under DIR")

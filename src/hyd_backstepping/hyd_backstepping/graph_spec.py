@@ -79,3 +79,10 @@ def controller_spec(lockstep: bool, controller: str = "backstepping",
         raise GraphError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
     return NodeSpec("hyd_backstepping", CONTROLLERS[controller],
                     {"use_sim_time": lockstep, **(params or {})})
+
+
+def with_params(specs: list[NodeSpec], executables: tuple[str, ...], **params: Any) -> list[NodeSpec]:
+    """`specs` with `params` added to the nodes run by `executables` (a test's port, a soak's
+    switches) -- the others unchanged."""
+    return [NodeSpec(s.package, s.executable, {**s.params, **params}, s.args)
+            if s.executable in executables else s for s in specs]

@@ -51,6 +51,16 @@ def start_graph(group: ProcessGroup, lockstep: bool, composed: bool = False,
         start_node(group, spec)
 
 
+def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
+    """--lockstep, --virtual-rig, --composed: the graph variants every launcher offers."""
+    parser.add_argument("--lockstep", action="store_true",
+                        help="simulated time: the plant advances one period per command")
+    parser.add_argument("--virtual-rig", action="store_true",
+                        help="the plant behind Modbus TCP and the I/O bridge (the real rig's path)")
+    parser.add_argument("--composed", action="store_true",
+                        help="simulator, reference and controller in one process (less CPU)")
+
+
 def start_node(group: ProcessGroup, spec: NodeSpec):
     """Start one node of a graph spec as its own process."""
     return group.start(spec.package, spec.executable, param_args(spec.params), args=spec.args)
@@ -64,12 +74,7 @@ def start_controller(group: ProcessGroup, lockstep: bool, controller: str,
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--lockstep", action="store_true",
-                        help="simulator advances one period per command (faster than real time)")
-    parser.add_argument("--composed", action="store_true",
-                        help="simulator, reference and controller in one process (less CPU)")
-    parser.add_argument("--virtual-rig", action="store_true",
-                        help="the plant behind Modbus TCP and the I/O bridge (the real rig's path)")
+    add_graph_arguments(parser)
     parser.add_argument("--plots", default="log/main_job",
                         help="directory for the tracking plots (PNG)")
     parser.add_argument("--trajectories", nargs="*", help="run these instead of the test set")
