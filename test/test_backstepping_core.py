@@ -120,20 +120,43 @@ def test_model_mismatch_stays_within_the_requirement():
 def test_reference_buffer_after_a_clock_restart_keeps_only_points_of_the_new_clock():
     """A reset 120 ms into a graph's life: the old run's points for stamps 0..140 ms lie on the new
     clock's grid and within its horizon, but are the old run's x_d (here 0.250 m, the new run
-    starts at 0.248 m) -- they must not be taken for the new run's."""
+    starts at 0.248 m) -- they must not be taken for the new run's. The new run's own points
+    are kept whether they come before its first sample (the reference node saw the reset first)
+    or after it."""
     from hyd_backstepping.tracking import ReferenceBuffer
     ms = 1_000_000
-    refs = ReferenceBuffer()
-    for k in range(20, 141):                    # old clock: sent 20 periods ahead of sample k-20
-        refs.add(k * ms, (0.250, 0.0, 0.0, 0.0))
-    mark = refs.seq                             # the old clock's last sample (120 ms) taken
-    refs.add(20 * ms, (0.248, 0.0, 0.0, 0.0))   # the new clock's first point arrives early
-    refs.keep_clock(0, ms, 1000 * ms, arrived_after=mark)
-    assert refs.exact(20 * ms) == (0.248, 0.0, 0.0, 0.0)
-    assert all(refs.exact(k * ms) is None for k in range(0, 141) if k != 20)
-    # without the arrival mark the old points would pass for the new clock's (the bug)
-    old = ReferenceBuffer()
-    for k in range(20, 141):
-        old.add(k * ms, (0.250, 0.0, 0.0, 0.0))
-    old.keep_clock(0, ms, 1000 * ms)
-    assert old.exact(30 * ms) == (0.250, 0.0, 0.0, 0.0)
+    hold_old, hold_new = (0.250, 0.0, 0.0, 0.0), (0.248, 0.0, 0.0, 0.0)
+
+    def old_run() -> tuple[ReferenceBuffer, int]:
+        refs = ReferenceBuffer(ms)
+        for k in range(0, 121):                  # old clock: sample k, points up to k + 20 sent
+            for j in range(max(k, (k - 1) + 21 if k else 0), k + 21):
+                refs.add(j * ms, hold_old)
+        return refs, refs.seq                    # seq when its last sample (120 ms) came
+
+    # the reference node saw the new clock first: its points 0..20 ms are here before sample 0
+    refs, at_last_sample = old_run()
+    for j in range(0, 21):
+        refs.add(j * ms, hold_new)
+    refs.restart_clock(0, 1000 * ms, at_last_sample)
+    assert all(refs.exact(j * ms) == hold_new for j in range(0, 21))
+    assert all(refs.exact(k * ms) is None for k in range(21, 141))
+    # the new clock's first sample came first: nothing old is kept, its points come later
+    refs, at_last_sample = old_run()
+    refs.restart_clock(0, 1000 * ms, at_last_sample)
+    assert all(refs.exact(k * ms) is None for k in range(0, 141))
+    refs.add(0, hold_new)
+    assert refs.exact(0) == hold_new
+    # old points that came after the old clock's last sample are still the old stream's
+    refs, _ = old_run()
+    at_last_sample = refs.seq
+    refs.add(141 * ms, hold_old)
+    refs.restart_clock(0, 1000 * ms, at_last_sample)
+    assert refs.newest() is None
+    # a new stream long before the restart (the reference node restarted by itself) is old too
+    refs, _ = old_run()
+    refs.add(100 * ms, hold_old)                 # back: a new stream on the old clock
+    for j in range(101, 130):
+        refs.add(j * ms, hold_old)
+    refs.restart_clock(0, 1000 * ms, refs.seq)
+    assert refs.newest() is None

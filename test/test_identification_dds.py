@@ -156,9 +156,16 @@ def test_all_stop_during_a_sweep_zeroes_the_actuators_at_once_and_aborts_it(rig,
 
 def test_ziegler_nichols_pid_from_the_result_is_stable_on_the_test_set(rig):
     group, session, out = rig
+    latched = session.safety.get("stopped") == "True"
     for node in group.nodes:
         if node.name.startswith("identification"):
             node.stop()
+    # A controller stopped in automatic operation: the selector's watchdog stops the rig (here
+    # the wall-clock one, 3 s: in lockstep no rig time passes without an answer). The next
+    # controller starts from that all-stop; the session resets it once the selector hears it.
+    session.spin_until(lambda: session.safety.get("stopped") == "True", 30.0, "the all-stop")
+    if not latched:
+        assert "controller command stale" in session.safety["cause"], session.safety
     start_controller(group, True, "pid", {"tuning.file": str(out / "full_sweep.yaml"),
                                           "tuning.kind": "PID", "tuning.position": 0.25})
     group.start("hyd_backstepping", "reference", ["-p", "use_sim_time:=true"])

@@ -50,6 +50,13 @@ class Panel:
         return self.call(contract.SELECTOR_RESET_SERVICE)
 
 
+# Watchdog and sample timeout long enough for this VM's stalls (45-190 ms, issue 2): for the tests
+# of something else than those two timings, which the configured 50/100 ms trip on now and then --
+# correctly, and on the test's real-time probe rather than on the case under test. (Read-only
+# safety limits, given at start as for a slower rig.)
+STALL_TOLERANT = {"safety.watchdog_s": 1.0, "safety.sample_timeout_s": 1.0}
+
+
 def start_selector(processes, **params):
     sel = processes.start("hyd_io_bridge", "selector", param_args(params))
     assert sel.wait_for_output("selector up", 20.0), sel.output()
@@ -63,7 +70,7 @@ def sample_msg(stamp_ns, x=0.25, p_a=52e5, right=False):
 def test_modes_reach_the_rig_and_manual_takes_precedence(processes, probe):
     sim = processes.start("hyd_plant_sim", "simulator")
     assert sim.wait_for_output("simulated rig up", 20.0)
-    start_selector(processes)
+    start_selector(processes, **STALL_TOLERANT)
     panel = Panel(probe)
     diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
     assert panel.call(contract.SELECTOR_MANUAL_SERVICE, SetBool, True).success  # no controller here
@@ -163,8 +170,8 @@ def test_all_stop_within_one_period_latched_and_reset_rules(processes, probe):
 
 
 TRIPS = {
-    "stale controller": dict(controller=False, expect="watchdog"),
-    "stale sample": dict(stop_samples=True, expect="no sample"),
+    "stale controller": dict(controller=False, expect="watchdog", timing=True),
+    "stale sample": dict(stop_samples=True, expect="no sample", timing=True),
     "non-finite controller command": dict(u=math.nan, expect="not finite"),
     "end switch ahead": dict(right=True, u=2.0, expect="right end switch"),
     "pressure above 250 bar": dict(p_a=260e5, expect="system limit"),
@@ -176,7 +183,8 @@ TRIPS = {
 @pytest.mark.parametrize("name", list(TRIPS))
 def test_each_automatic_trip(processes, probe, name):
     case = TRIPS[name]
-    start_selector(processes)
+    # the two timing cases run with the configured limits; every other one tolerates a stall
+    start_selector(processes, **({} if case.get("timing") else STALL_TOLERANT))
     panel = Panel(probe)
     clock = probe.node.get_clock()
     stop_pub = probe.publisher(contract.ALL_STOP_REQUEST, String)

@@ -108,7 +108,8 @@ class ControllerNode(Node):
         v = self.params.values
         self.period_ns = int(round(1e9 / v["rate_hz"]))
         self.ctrl = self._make_law(v)
-        self.refs = ReferenceBuffer()
+        self.refs = ReferenceBuffer(self.period_ns)
+        self._refs_seq = 0  # refs.seq when the last sample came (see ReferenceBuffer.restart_clock)
         self.stats = TrackingStats()
         self.pub_u = self.create_publisher(JointState, contract.CONTROL_COMMAND.name,
                                            contract.CONTROL_COMMAND.qos)
@@ -216,19 +217,13 @@ class ControllerNode(Node):
                 # held for the old clock are worthless, the observers start again
                 self.get_logger().info("sample clock restarted (simulator reset): observers restart")
                 self.ctrl.reset()
-                # Only points that arrive from now on belong to the new clock. Points held from
-                # before -- even ones that came after the old clock's last sample, sent ahead of
-                # it -- are the old run's x_d at stamps the new run reaches again when the old one
-                # was short (a reset early in a graph's life, or after a rig restart): taken, or
-                # extrapolated to the first new samples, they kicked the first observer-restarted
-                # commands to 10 V (seen through the Modbus path, 160 um). This sample waits for
-                # its own point; a point of the new clock that came before it is missed, and the
-                # samples up to the next one are served by carrying that next point back.
-                self.refs.keep_clock(s.stamp_ns, self.period_ns, RESTART_HORIZON_NS,
-                                     arrived_after=self.refs.seq)
+                # The points held are the old clock's, unless the reference node saw the new
+                # clock first and began a new stream of points since the last sample.
+                self.refs.restart_clock(s.stamp_ns, RESTART_HORIZON_NS, self._refs_seq)
                 self._pending = None
         self._last_stamp = s.stamp_ns
         self._last_sample = s
+        self._refs_seq = self.refs.seq
         age = self.get_clock().now().nanoseconds - s.stamp_ns
         if age > self.params["stale_after_s"] * 1e9:
             self._safe(s.stamp_ns, f"stale sample ({age * 1e-6:.1f} ms old)")

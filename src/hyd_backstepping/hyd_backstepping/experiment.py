@@ -114,6 +114,7 @@ class RigSession:
         self._sel_reset = n.create_client(Trigger, contract.SELECTOR_RESET_SERVICE)
         self._sel_mode = n.create_client(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=WORKING_MODE))
         self.safety: dict[str, str] = {}
+        self._heard: list[int] = []  # the selector's reports: controller commands received
 
     # ------------------------------------------------------------------ plumbing
     def close(self) -> None:
@@ -174,6 +175,8 @@ class RigSession:
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:  # taken also when not recording: wait_for_graph looks for it
+            if st.name.startswith("selector:"):
+                self._heard.append(int(diagnostics.values_of(st).get("controller_commands", -1)))
             if st.name.startswith(self.controller + ":"):
                 self.rec.controller = diagnostics.values_of(st)
                 self.rec.controller_stamp = messages.ns_from_time(msg.header.stamp)
@@ -194,6 +197,15 @@ class RigSession:
             self.spin_until(client.services_are_ready, timeout, f"{node} to come up")
         self.spin_until(lambda: bool(self.rec.controller), timeout, "a controller report")
         self.spin_until(lambda: bool(self.safety), timeout, "the selector's safety state")
+        # Up is not connected: until the selector has discovered the controller's publisher it
+        # hears nothing, and in automatic operation its watchdog trips (seen after a controller
+        # change under load, in the middle of the next run). Wait until its count of controller
+        # commands grows from its latest report on (a controller that stopped before this one
+        # started adds nothing to it any more).
+        self.spin_until(lambda: bool(self._heard), timeout, "a selector report")
+        mark = len(self._heard) - 1
+        self.spin_until(lambda: self._heard[-1] > self._heard[mark], timeout,
+                        f"the selector to hear {self.controller}")
 
     def wait_for_nodes(self, nodes: Sequence[str], timeout: float = 60.0) -> None:
         """Until these nodes' parameter services answer, and the selector's safety state is in."""
@@ -256,21 +268,32 @@ class RigSession:
 
     def ensure_running(self) -> None:
         """Reset a latched all-stop (if any) and select the working mode; SessionError if refused."""
-        if self.safety.get("stopped") == "True":
-            for attempt in range(3):
-                reply = self._call(self._sel_reset, contract.SELECTOR_RESET_SERVICE, 30.0)
-                # 'samples are stale' right after a stall of the machine passes by itself: the
-                # selector decides again a moment later (any other refusal stands)
-                if reply.success or "stale" not in reply.message:
-                    break
-                self._pause(0.3)
-            if not reply.success:
-                raise SessionError(f"selector refused the reset: {reply.message}")
-        reply = self._call(self._sel_mode, contract.SELECTOR_MODE_SERVICE.format(n=WORKING_MODE), 30.0)
-        if not reply.success:
+        for attempt in range(2):
+            if self.safety.get("stopped") == "True":
+                self._reset_all_stop()
+            reply = self._call(self._sel_mode, contract.SELECTOR_MODE_SERVICE.format(n=WORKING_MODE),
+                               30.0)
+            if reply.success:
+                break
+            if attempt == 0 and "all-stop latched" in reply.message:
+                # a trip an instant ago, its state message not here yet: wait for it, reset
+                self.spin_until(lambda: self.safety.get("stopped") == "True", 10.0,
+                                "the selector's all-stop state")
+                continue
             raise SessionError(f"selector refused mode {WORKING_MODE}: {reply.message}")
         self.spin_until(lambda: self.safety.get("mode") == str(WORKING_MODE)
                         and self.safety.get("stopped") == "False", 10.0, "mode 1 on the selector")
+
+    def _reset_all_stop(self) -> None:
+        for attempt in range(3):
+            reply = self._call(self._sel_reset, contract.SELECTOR_RESET_SERVICE, 30.0)
+            # 'samples are stale' right after a stall of the machine passes by itself: the
+            # selector decides again a moment later (any other refusal stands)
+            if reply.success or "stale" not in reply.message:
+                break
+            self._pause(0.3)
+        if not reply.success:
+            raise SessionError(f"selector refused the reset: {reply.message}")
 
     def start_trajectory(self, traj: Trajectory) -> int:
         """Reset the rig to rest at the trajectory's start and start it (recording from then on);

@@ -10,14 +10,25 @@ from .trajectories import RefPoint
 
 
 class ReferenceBuffer:
-    """The latest reference points by stamp (a few periods' worth)."""
+    """The latest reference points by stamp (a few periods' worth), and which of them belong to
+    the reference node's present clock.
 
-    def __init__(self, keep: int = 256):
+    The reference node sends points in stamp order on the rig's period grid; a point at or before
+    the previous one, or off its grid, means the node restarted its clock (it saw the rig reset)
+    and begins a new *stream*. Stamps alone cannot tell the streams apart: an old run that was
+    still short (a reset early in a graph's life, or after the rig process restarted) left its
+    points at the very stamps the new run starts with."""
+
+    def __init__(self, period_ns: int, keep: int = 256):
+        self.period_ns = period_ns
         self.keep = keep
         self._points: "OrderedDict[int, RefPoint]" = OrderedDict()
         self._arrived: dict[int, int] = {}   # stamp -> arrival number (see `seq`)
+        self._last_added: Optional[int] = None
         self.seq = 0
         """Arrival number of the newest point (counts every add)."""
+        self.stream_start = 0
+        """Arrival number of the first point of the present stream."""
 
     def clear(self) -> None:
         self._points.clear()
@@ -25,6 +36,10 @@ class ReferenceBuffer:
 
     def add(self, stamp_ns: int, point: RefPoint) -> None:
         self.seq += 1
+        last = self._last_added
+        if last is not None and (stamp_ns <= last or (stamp_ns - last) % self.period_ns):
+            self.stream_start = self.seq
+        self._last_added = stamp_ns
         self._points[stamp_ns] = point
         self._arrived[stamp_ns] = self.seq
         self._points.move_to_end(stamp_ns)
@@ -32,17 +47,17 @@ class ReferenceBuffer:
             old, _ = self._points.popitem(last=False)
             self._arrived.pop(old, None)
 
-    def keep_clock(self, stamp_ns: int, period_ns: int, horizon_ns: int,
-                   arrived_after: int = -1) -> None:
-        """After the rig's clock restarted at `stamp_ns`: keep only points that can belong to the
-        new clock -- on its grid, at most `horizon_ns` ahead, and arrived after `arrived_after`
-        (a `seq`). On the stamps alone an old run that was still short -- a reset early in a
-        graph's life, or after the rig process restarted -- passes for the new clock: its points
-        sit at the very stamps the new run starts with (the controller passes the present `seq`:
-        only points from now on)."""
+    def restart_clock(self, stamp_ns: int, horizon_ns: int, seq_at_last_sample: int) -> None:
+        """The rig's clock restarted at `stamp_ns`; `seq_at_last_sample` is `seq` as it was when
+        the old clock's last sample came. Kept: the points of a stream that began since then (the
+        reference node saw the new clock first), on the new grid and at most `horizon_ns` ahead.
+        Any other point is the old clock's, taken or extrapolated it would kick the first
+        commands of the restarted loop (seen: 10 V, 160 um), so without such a stream nothing
+        is kept and the new clock's first sample waits for its own point."""
+        first = self.stream_start if self.stream_start > seq_at_last_sample else self.seq + 1
         for s in list(self._points):
-            if ((s - stamp_ns) % period_ns or not stamp_ns <= s <= stamp_ns + horizon_ns
-                    or self._arrived.get(s, -1) <= arrived_after):
+            if ((s - stamp_ns) % self.period_ns or not stamp_ns <= s <= stamp_ns + horizon_ns
+                    or self._arrived.get(s, -1) < first):
                 del self._points[s]
                 self._arrived.pop(s, None)
 

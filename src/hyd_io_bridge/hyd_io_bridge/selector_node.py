@@ -95,7 +95,10 @@ class SelectorNode(Node):
         self._sent_pattern = None
         self._sent_load = None
         self._stop_latency_ns = []   # request -> 0 V published, per all-stop [ns]
-        self._counts = {"commands": 0, "stops": 0, "resets": 0, "refused": 0, "bad_inputs": 0}
+        # "commands": pump commands sent; "controller_commands": the controller's received (a
+        # session waits for these to know the selector hears a newly started controller)
+        self._counts = {"commands": 0, "controller_commands": 0, "stops": 0, "resets": 0,
+                        "refused": 0, "bad_inputs": 0}
         self._emit(Actuation(0.0, self.sel.pattern, self.sel.load_pressure, 0), force=True)
         self._publish_state()
         self.get_logger().info(f"selector up: mode {self.sel.mode}, load "
@@ -170,6 +173,7 @@ class SelectorNode(Node):
             self._counts["bad_inputs"] += 1
             self._stop(f"bad controller command: {exc}")
             return
+        self._counts["controller_commands"] += 1
         self._emit(self.sel.on_controller(stamp, u, self._now(), time.monotonic()))
 
     def _on_manual(self, msg: JointState) -> None:
