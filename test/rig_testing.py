@@ -21,6 +21,7 @@ class Probe:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.received: dict[str, list] = {}
+        self._clients: dict = {}
 
     def collect(self, topic: contract.Topic, msg_type, qos=None, callback=None) -> list:
         """Subscribe to `topic`; messages land in the returned list (and go to `callback`)."""
@@ -83,10 +84,15 @@ class Probe:
                     raise
         return {n: Parameter.from_parameter_msg(_named(n, v)).value for n, v in zip(names, values)}
 
-    def call(self, srv_type, name: str, request, timeout: float = 10.0):
+    def call(self, srv_type, name: str, request, timeout: float = 20.0):
         """Call a service; an unanswered request is sent again after timeout/3 (the services
         called here are idempotent; a lost reply has been seen on this machine under load)."""
-        client = self.node.create_client(srv_type, name)
+        # one client per service, kept: a new client's first request can be answered before the
+        # server has matched its reply reader, and that reply is lost (seen late in a long run)
+        key = (srv_type, name)
+        if key not in self._clients:
+            self._clients[key] = self.node.create_client(srv_type, name)
+        client = self._clients[key]
         self.spin_until(lambda: client.service_is_ready(), timeout, f"service {name}")
         for attempt in range(3):
             future = client.call_async(request)

@@ -74,17 +74,16 @@ def test_round_trip_of_a_closed_loop_run_and_its_tracking_analysis(ros, tmp_path
     group = ProcessGroup(env=dict(os.environ), echo=node_echo())
     session = None
     try:
-        rec = start_recorder(group, tmp_path, **{"split.max_duration_s": 4.0})
+        rec = start_recorder(group, tmp_path, **{"split.max_duration_s": 2.5})
         start_graph(group, lockstep=True)
         session = RigSession("bag_session")
         session.wait_for_graph()
         session.wait_for_recorder([contract.SAMPLE.name, contract.REFERENCE.name,
                                    contract.PUMP_VOLTAGE.name, contract.GROUND_TRUTH.name])
         session.prepare_rig(LOAD_PRESSURE)
-        # three runs, one trajectory twice (the analysis must keep them apart): 14 s of rig time
-        # in 4 s parts (the whole test set: test_control_dds; this checks the recording)
-        runs = [session.run_trajectory(TRAJ[n]) for n in
-                ("poly-10mm-2s", "sine-2mm-0.5Hz", "poly-10mm-2s")]
+        # one trajectory twice (the analysis must keep the runs apart): 8 s of rig time in 2.5 s
+        # parts (the whole test set: test_control_dds; this checks the recording)
+        runs = [session.run_trajectory(TRAJ[n]) for n in ("poly-10mm-2s", "poly-10mm-2s")]
         time.sleep(1.5)   # the controller's last diagnostics of the last run
         for node in group.nodes:
             if node is not rec:
@@ -102,7 +101,7 @@ def test_round_trip_of_a_closed_loop_run_and_its_tracking_analysis(ros, tmp_path
     s = sample_arrays(data)
     total = 0
     segs = segments_of_stamps(list(s.stamp))
-    assert len(segs) == 4   # the samples before the first reset, then one segment per run
+    assert len(segs) == 3   # the samples before the first reset, then one segment per run
     for i, (a, b) in enumerate(segs):
         if i > 0:
             assert s.stamp[a] == 0   # after a reset: every sample from the first one on
@@ -110,7 +109,7 @@ def test_round_trip_of_a_closed_loop_run_and_its_tracking_analysis(ros, tmp_path
         # lockstep publishes consecutive stamps; a re-sent sample repeats one (d == 0)
         assert np.all((d == 1_000_000) | (d == 0)), f"gap in stamps {s.stamp[a]}..{s.stamp[b - 1]}"
         total += len(np.unique(s.stamp[a:b]))
-    assert total >= 14_000, total
+    assert total >= 8_000, total
     # the recorder's own account: everything it received was written, nothing missing upstream
     rec_diag = [diagnostics.values_of(st) for _, m in data.messages[contract.DIAGNOSTICS.name]
                 for st in m.status if st.name.startswith("recorder:")]

@@ -130,6 +130,26 @@ def test_wall_watchdog_trips_when_simulated_time_stands_still():
     assert sel.tick(2 * MS, 1.5) is not None and sel.stopped
 
 
+def test_wall_watchdog_names_what_stopped_while_simulated_time_stands_still():
+    """Lockstep: simulated time moves only with answers. A controller gone while its sample is
+    sent again every 0.2 s is the controller's fault; the plant's side gone with its last sample
+    unanswered (it never reached the controller) is the samples' -- seen when the I/O bridge
+    was killed."""
+    for samples_go_on, words in ((True, "controller command stale"), (False, "no sample for 2.9 s")):
+        sel = running(wall_watchdog_s=3.0)
+        sel.on_sample(sample(1), MS, 0.0)
+        sel.on_controller(1 * MS, 1.0, MS, 0.001)
+        sel.on_sample(sample(2), 2 * MS, 0.1)            # unanswered from here on
+        wall, act = 0.1, None
+        while act is None and wall < 5.0:
+            wall += 0.01
+            if samples_go_on and round(wall * 100) % 20 == 0:
+                sel.on_sample(sample(2), 2 * MS, wall)   # the re-sent sample
+            act = sel.tick(2 * MS, wall)
+        assert act is not None and act.u == 0.0 and wall == pytest.approx(3.01, abs=0.011)
+        assert sel.cause.startswith(words) and "wall-clock watchdog" in sel.cause, sel.cause
+
+
 def test_sample_timeout_trips():
     sel = running()
     sel.set_manual(True)                                    # no controller watchdog in manual

@@ -88,7 +88,7 @@ def test_modes_reach_the_rig_and_manual_takes_precedence(processes, probe):
             assert panel.mode(n).success or attempt < 2
             try:
                 probe.spin_until(lambda: any(list(v.data) == want for v in panel.valves[n_valves:])
-                                 and not panel.stopped(), 5.0,
+                                 and not panel.stopped(), 15.0,
                                  f"mode {n}'s pattern on the actuator topic")
                 break
             except AssertionError:
@@ -100,7 +100,9 @@ def test_modes_reach_the_rig_and_manual_takes_precedence(processes, probe):
                 for st in arr.status:
                     if st.name.startswith("plant_sim"):
                         return diagnostics.values_of(st)["mode"]
-        probe.spin_until(lambda: sim_mode() == str(n), 5.0, f"the simulator in mode {n}")
+        # (its diagnostics come once a second; late in a long test run this process has been
+        # seen to take seconds to get them)
+        probe.spin_until(lambda: sim_mode() == str(n), 15.0, f"the simulator in mode {n}")
     probe.node.create_publisher(UInt8, contract.MODE_REQUEST.name, contract.MODE_REQUEST.qos).publish(UInt8(data=9))
     probe.spin_for(0.5)
     assert list(panel.valves[-1].data) == list(TABLE.mode(5).pattern)  # unknown mode refused

@@ -45,6 +45,20 @@ class SessionError(RuntimeError):
     """The graph did not do what was asked (the text says what and where)."""
 
 
+class AllStopDuringRun(SessionError):
+    """A run cut by an all-stop; `cause` is the selector's."""
+
+    def __init__(self, name: str, cause: str):
+        super().__init__(f"all-stop during {name}: {cause}")
+        self.cause = cause
+
+    @property
+    def timing(self) -> bool:
+        """Tripped by a watchdog or the sample timeout -- what a stall of the machine trips --
+        not by a pressure, an end switch, a bad value or a request."""
+        return "watchdog" in self.cause or self.cause.startswith("no sample")
+
+
 @dataclass
 class TrajectoryResult:
     name: str
@@ -357,7 +371,7 @@ class RigSession:
                           pending[1], 30.0)
                 pending = None
             if self.safety.get("stopped") == "True":
-                raise SessionError(f"all-stop during {name}: {self.safety.get('cause')}")
+                raise AllStopDuringRun(name, self.safety.get("cause", ""))
             st = self.rec.status
             if st is not None and (st.trajectory != name or st.start_ns != start_ns
                                    or st.state not in (RUNNING, DONE)):

@@ -6,8 +6,10 @@ Starts the recorder (the run goes into a bag in log/bags/), the simulator, the s
 reference node and the backstepping controller as separate processes,
 runs the controller's test set (config/trajectories.yaml: test_set) from rest at each trajectory's
 start under the 50 bar load, and prints per trajectory the max and RMS position error (true
-position minus reference) and max |u|, with a PNG plot of each run. Stops every process it
-started, also on Ctrl-C or SIGTERM.
+position minus reference) and max |u|, with a PNG plot of each run. In real time a run cut by a
+watchdog or sample-timeout all-stop (the machine stalled the 1 kHz processes) is reset and run
+again, at most `--retries` times, and every such trip is listed in the summary. Stops every process
+it started, also on Ctrl-C or SIGTERM.
 """
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import LaunchError, ProcessGroup, param_args
 from hyd_msgs_util.node_main import default_discovery_to_localhost
 
-from .experiment import RigSession, SessionError, plot_result
+from .experiment import AllStopDuringRun, RigSession, SessionError, plot_result
 from .graph_spec import GraphError, NodeSpec, controller_spec, graph_nodes
 from .trajectories import load_trajectory_file
 
@@ -72,6 +74,31 @@ def start_controller(group: ProcessGroup, lockstep: bool, controller: str,
     return start_node(group, controller_spec(lockstep, controller, params))
 
 
+def _run_with_retries(session: RigSession, traj, retries: int, trips: list):
+    """Run `traj`; a run cut by a timing all-stop (a watchdog, the sample timeout), or one with
+    controller faults, is noted in `trips` and run again, up to `retries` times. In real time on a small or busy machine the
+    1 kHz processes stall now and then past the 50 ms watchdog: the selector stops the rig --
+    correctly -- and an operator would reset and repeat the run. Any other all-stop, or one
+    too many, ends the job."""
+    repeated = 0
+    while True:
+        try:
+            r = session.run_trajectory(traj)
+            if r.faults == 0 or repeated == retries:
+                return r
+            # the controller answered samples with 0 V (a reference or sample late: the same
+            # stalls): not a measurement of the controller
+            what = f"{r.faults} controller faults (0 V answers)"
+        except AllStopDuringRun as exc:
+            if not exc.timing or repeated == retries:
+                raise
+            what = f"cut by an all-stop ({exc.cause}): the rig stopped, fail closed"
+        repeated += 1
+        trips.append((traj.name, what))
+        print(f"main job: {traj.name} {what}; reset and run again ({repeated} of {retries})",
+              flush=True)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_graph_arguments(parser)
@@ -81,7 +108,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--quiet", action="store_true", help="do not echo the nodes' output")
     parser.add_argument("--bags", default="log/bags",
                         help="the run is recorded here (hyd_msgs_util recorder); '' = no recording")
+    parser.add_argument("--retries", type=int, default=None,
+                        help="run a trajectory again after an all-stop by a watchdog or the sample "
+                             "timeout, up to this often (default: 2 in real time, 0 with --lockstep)")
     opts = parser.parse_args(argv)
+    retries = opts.retries if opts.retries is not None else (0 if opts.lockstep else 2)
     signal.signal(signal.SIGTERM, _interrupt)
 
     trajectories = load_trajectory_file(config_path("trajectories.yaml"))
@@ -96,6 +127,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
           f"{'lockstep' if opts.lockstep else 'real time at 1 kHz'}, 50 bar load; "
           f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}", flush=True)
     results = []
+    trips: list[tuple[str, str]] = []
     code = 0
     default_discovery_to_localhost()  # this process joins the graph too
     rclpy.init()
@@ -119,7 +151,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             for name in names:
                 traj = trajectories[name]
                 print(f"main job: {name}: {traj.duration:g} s from {traj.start * 1e3:.1f} mm", flush=True)
-                r = session.run_trajectory(traj)
+                r = _run_with_retries(session, traj, retries, trips)
                 results.append(r)
                 plot_result(r, plots / f"{name}.png")
                 print(f"main job: {r.line()}", flush=True)
@@ -148,6 +180,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             verdict = "ok" if r.max_error < REQUIREMENT and r.max_u <= 10.0 else "FAILS 0.1 mm"
             print(f"  {r.line()}  {verdict}")
         print(f"  plots: {plots}/")
+        if trips:
+            print(f"  runs repeated (timing all-stop or controller faults): {len(trips)}")
+            for name, what in trips:
+                print(f"    {name}: {what}")
         if any(r.max_error >= REQUIREMENT for r in results):
             code = code or 1
     print("main job: done" if code == 0 else f"main job: FAILED ({code})", flush=True)

@@ -287,6 +287,13 @@ class Selector:
                 return self.all_stop(f"controller command stale (none for "
                                      f"{(now_ns - ref_t) * 1e-6:.0f} ms): watchdog")
             if wall - ref_w > lim.wall_watchdog_s:
+                gone = wall - self.last.sample_wall
+                if gone > lim.wall_watchdog_s / 2:
+                    # nothing came for most of the wait either (an unanswered sample is sent
+                    # again every few 100 ms; its last one may not have reached the controller):
+                    # it is the samples that stopped
+                    return self.all_stop(f"no sample for {gone:.1f} s of wall time, so no "
+                                         f"controller command either: wall-clock watchdog")
                 return self.all_stop(f"controller command stale (none for {wall - ref_w:.1f} s "
                                      f"of wall time): wall-clock watchdog")
         return None
