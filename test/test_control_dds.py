@@ -21,7 +21,10 @@ from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import ProcessGroup
 
 TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
-TEST_SET = load_yaml(config_path("trajectories.yaml"))["test_set"]
+# The 20 s polynomial (40 s of the 10-minute budget) runs with HYD_TEST_FULL=1; it runs ROS-free
+# in test_backstepping_core and over DDS in `run_main.sh --lockstep`.
+TEST_SET = [n for n in load_yaml(config_path("trajectories.yaml"))["test_set"]
+            if os.environ.get("HYD_TEST_FULL") == "1" or n != "poly-100mm-20s"]
 REQUIREMENT = 100e-6
 
 

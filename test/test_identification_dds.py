@@ -177,9 +177,10 @@ def test_ziegler_nichols_pid_from_the_result_is_stable_on_the_test_set(rig):
             yaml.safe_load((out / "full_sweep.yaml").read_text())["positions"][SWEEP.index(0.25)]
             ["ziegler_nichols"]["PID"]["kp_v_per_m"])
         print()
-        # two of the test set over DDS (the whole set runs ROS-free in test_pid_core and in
-        # baseline_job): the default run stays within its time budget
-        for name in ("sine-2mm-0.5Hz", "poly-10mm-2s"):
+        # one of the test set over DDS, two with HYD_TEST_FULL=1 (the whole set runs ROS-free in
+        # test_pid_core and in baseline_job): the default run stays within its time budget
+        for name in (("sine-2mm-0.5Hz", "poly-10mm-2s") if os.environ.get("HYD_TEST_FULL") == "1"
+                     else ("sine-2mm-0.5Hz",)):
             r = pid.run_trajectory(TRAJ[name])
             print(f"  Z-N PID: {r.line()}")
             assert r.faults == 0

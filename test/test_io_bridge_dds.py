@@ -1,6 +1,6 @@
 """The closed loop through the virtual rig, a real Modbus TCP server on loopback, and the I/O
-bridge (issue 4): the backstepping test set still within 0.1 mm (by default its two shortest
-trajectories; HYD_TEST_FULL=1 for all four)."""
+bridge (issue 4): the backstepping test set still within 0.1 mm (by default its shortest
+trajectory; HYD_TEST_FULL=1 for all four)."""
 import os
 
 import pytest
@@ -13,13 +13,12 @@ from hyd_msgs_util.launcher import ProcessGroup, param_args
 
 PORT = 15100 + DOMAIN_ID   # a port of this test session's own
 TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
-# The two shortest of the test set by default (the Modbus path runs at ~0.67x real time; the
-# whole set took 2 min of the 10-min test budget); HYD_TEST_FULL=1 runs all four. The other two
-# run through this path in `run_main.sh --lockstep --virtual-rig` and in test_fault_modbus.py's
-# restarts run poly-10mm-2s three more times.
+# The shortest of the test set by default (the Modbus path runs at ~0.67x real time; the whole
+# set took 2 min of the 10-min test budget); HYD_TEST_FULL=1 runs all four. The others run
+# through this path in `run_main.sh --lockstep --virtual-rig`, and test_fault_modbus.py's
+# restarts run poly-10mm-2s twice more.
 FULL_SET = load_yaml(config_path("trajectories.yaml"))["test_set"]
-TEST_SET = FULL_SET if os.environ.get("HYD_TEST_FULL") == "1" else [
-    n for n in FULL_SET if n in ("sine-2mm-0.5Hz", "poly-10mm-2s")]
+TEST_SET = FULL_SET if os.environ.get("HYD_TEST_FULL") == "1" else ["poly-10mm-2s"]
 
 
 def start_rig(group, lockstep=True, **bridge):
