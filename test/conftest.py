@@ -46,6 +46,10 @@ def probe(ros):
     p.close()
 
 
+FULL_RUN = os.environ.get("HYD_TEST_FULL") == "1"
+"""HYD_TEST_FULL=1: the sets the default run leaves out for its 10-minute budget run too."""
+
+
 def node_echo():
     """Where started nodes' output goes: HYD_TEST_ECHO=<file> appends it there (for looking
     into a failure), else it is kept only in memory (NodeProcess.output())."""

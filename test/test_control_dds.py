@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 import pytest
-from conftest import node_echo
+from conftest import FULL_RUN, node_echo
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -24,7 +24,7 @@ TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
 # The 20 s polynomial (40 s of the 10-minute budget) runs with HYD_TEST_FULL=1; it runs ROS-free
 # in test_backstepping_core and over DDS in `run_main.sh --lockstep`.
 TEST_SET = [n for n in load_yaml(config_path("trajectories.yaml"))["test_set"]
-            if os.environ.get("HYD_TEST_FULL") == "1" or n != "poly-100mm-20s"]
+            if FULL_RUN or n != "poly-100mm-20s"]
 REQUIREMENT = 100e-6
 
 

@@ -11,7 +11,7 @@ import shutil
 
 import numpy as np
 import pytest
-from conftest import node_echo
+from conftest import FULL_RUN, node_echo
 import yaml
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -34,7 +34,7 @@ DEFAULTS = read_defaults(ident.NODE_NAME, ["identification.yaml"])
 # The default run sweeps four neighbouring positions (the configured nine over the stroke take a
 # minute of the 10-minute budget: HYD_TEST_FULL=1, baseline_job, and ROS-free in
 # test_relay_identification); the fits over positions need four.
-SWEEP = (DEFAULTS["positions"] if os.environ.get("HYD_TEST_FULL") == "1"
+SWEEP = (DEFAULTS["positions"] if FULL_RUN
          else [0.15, 0.20, 0.25, 0.30])
 PERIOD_NS = 1_000_000
 
@@ -179,8 +179,7 @@ def test_ziegler_nichols_pid_from_the_result_is_stable_on_the_test_set(rig):
         print()
         # one of the test set over DDS, two with HYD_TEST_FULL=1 (the whole set runs ROS-free in
         # test_pid_core and in baseline_job): the default run stays within its time budget
-        for name in (("sine-2mm-0.5Hz", "poly-10mm-2s") if os.environ.get("HYD_TEST_FULL") == "1"
-                     else ("sine-2mm-0.5Hz",)):
+        for name in ("sine-2mm-0.5Hz", "poly-10mm-2s") if FULL_RUN else ("sine-2mm-0.5Hz",):
             r = pid.run_trajectory(TRAJ[name])
             print(f"  Z-N PID: {r.line()}")
             assert r.faults == 0

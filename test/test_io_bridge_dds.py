@@ -4,7 +4,7 @@ trajectory; HYD_TEST_FULL=1 for all four)."""
 import os
 
 import pytest
-from conftest import DOMAIN_ID, node_echo
+from conftest import DOMAIN_ID, FULL_RUN, node_echo
 from hyd_backstepping.experiment import RigSession, SessionError
 from hyd_backstepping.main_job import LOAD_PRESSURE
 from hyd_backstepping.trajectories import load_trajectory_file
@@ -18,7 +18,7 @@ TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
 # through this path in `run_main.sh --lockstep --virtual-rig`, and test_fault_modbus.py's
 # restarts run poly-10mm-2s twice more.
 FULL_SET = load_yaml(config_path("trajectories.yaml"))["test_set"]
-TEST_SET = FULL_SET if os.environ.get("HYD_TEST_FULL") == "1" else ["poly-10mm-2s"]
+TEST_SET = FULL_SET if FULL_RUN else ["poly-10mm-2s"]
 
 
 def start_rig(group, lockstep=True, **bridge):

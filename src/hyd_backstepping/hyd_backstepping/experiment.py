@@ -128,7 +128,7 @@ class RigSession:
         self._sel_reset = n.create_client(Trigger, contract.SELECTOR_RESET_SERVICE)
         self._sel_mode = n.create_client(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=WORKING_MODE))
         self.safety: dict[str, str] = {}
-        self._heard: list[int] = []  # the selector's reports: controller commands received
+        self._heard: Optional[int] = None  # controller commands the selector received (its report)
 
     # ------------------------------------------------------------------ plumbing
     def close(self) -> None:
@@ -190,7 +190,7 @@ class RigSession:
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:  # taken also when not recording: wait_for_graph looks for it
             if st.name.startswith("selector:"):
-                self._heard.append(int(diagnostics.values_of(st).get("controller_commands", -1)))
+                self._heard = int(diagnostics.values_of(st).get("controller_commands", -1))
             if st.name.startswith(self.controller + ":"):
                 self.rec.controller = diagnostics.values_of(st)
                 self.rec.controller_stamp = messages.ns_from_time(msg.header.stamp)
@@ -216,10 +216,9 @@ class RigSession:
         # change under load, in the middle of the next run). Wait until its count of controller
         # commands grows from its latest report on (a controller that stopped before this one
         # started adds nothing to it any more).
-        self.spin_until(lambda: bool(self._heard), timeout, "a selector report")
-        mark = len(self._heard) - 1
-        self.spin_until(lambda: self._heard[-1] > self._heard[mark], timeout,
-                        f"the selector to hear {self.controller}")
+        self.spin_until(lambda: self._heard is not None, timeout, "a selector report")
+        mark = self._heard
+        self.spin_until(lambda: self._heard > mark, timeout, f"the selector to hear {self.controller}")
 
     def wait_for_nodes(self, nodes: Sequence[str], timeout: float = 60.0) -> None:
         """Until these nodes' parameter services answer, and the selector's safety state is in."""

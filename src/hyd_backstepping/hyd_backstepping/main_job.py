@@ -7,8 +7,8 @@ reference node and the backstepping controller as separate processes,
 runs the controller's test set (config/trajectories.yaml: test_set) from rest at each trajectory's
 start under the 50 bar load, and prints per trajectory the max and RMS position error (true
 position minus reference) and max |u|, with a PNG plot of each run. In real time a run cut by a
-watchdog or sample-timeout all-stop (the machine stalled the 1 kHz processes) is reset and run
-again, at most `--retries` times, and every such trip is listed in the summary. Stops every process
+watchdog or sample-timeout all-stop, or with controller faults (the machine stalled the 1 kHz
+processes), is reset and run again, at most `--retries` times, and each is listed in the summary. Stops every process
 it started, also on Ctrl-C or SIGTERM.
 """
 from __future__ import annotations
@@ -76,10 +76,10 @@ def start_controller(group: ProcessGroup, lockstep: bool, controller: str,
 
 def _run_with_retries(session: RigSession, traj, retries: int, trips: list):
     """Run `traj`; a run cut by a timing all-stop (a watchdog, the sample timeout), or one with
-    controller faults, is noted in `trips` and run again, up to `retries` times. In real time on a small or busy machine the
-    1 kHz processes stall now and then past the 50 ms watchdog: the selector stops the rig --
-    correctly -- and an operator would reset and repeat the run. Any other all-stop, or one
-    too many, ends the job."""
+    controller faults, is noted in `trips` and run again, up to `retries` times. In real time on
+    a small or busy machine the 1 kHz processes stall now and then past the 50 ms watchdog: the
+    selector stops the rig -- correctly -- and an operator would reset and repeat the run. Any
+    other all-stop, or one too many, ends the job."""
     repeated = 0
     while True:
         try:
@@ -110,7 +110,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help="the run is recorded here (hyd_msgs_util recorder); '' = no recording")
     parser.add_argument("--retries", type=int, default=None,
                         help="run a trajectory again after an all-stop by a watchdog or the sample "
-                             "timeout, up to this often (default: 2 in real time, 0 with --lockstep)")
+                             "timeout, or after controller faults, up to this often (default: 2 in "
+                             "real time, 0 with --lockstep)")
     opts = parser.parse_args(argv)
     retries = opts.retries if opts.retries is not None else (0 if opts.lockstep else 2)
     signal.signal(signal.SIGTERM, _interrupt)

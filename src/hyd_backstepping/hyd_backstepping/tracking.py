@@ -30,10 +30,6 @@ class ReferenceBuffer:
         self.stream_start = 0
         """Arrival number of the first point of the present stream."""
 
-    def clear(self) -> None:
-        self._points.clear()
-        self._arrived.clear()
-
     def add(self, stamp_ns: int, point: RefPoint) -> None:
         self.seq += 1
         last = self._last_added
