@@ -27,11 +27,12 @@ from std_srvs.srv import Trigger
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
+from hyd_io_bridge.selector import LATCHED, NOT_LATCHED
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.node_main import make_executor
 from hyd_msgs_util.valve_modes import default_mode_table
 
-from .reference_generator import DONE, RUNNING, Status
+from .reference_generator import ALREADY_RUNNING, DONE, NOT_RUNNING, RUNNING, Status
 from .trajectories import Trajectory
 
 SIM_NODE = "plant_sim"
@@ -149,9 +150,9 @@ class RigSession:
 
     def _retrying(self, send, timeout: float, what: str):
         """`send()` -> Future, waited for; sent again if no reply comes within a third of
-        `timeout`. The requests here are idempotent (set a value, select a mode, reset), and a
-        reply has been seen to go missing on this machine under full load -- a retry, as an
-        operator would, rather than a failed session."""
+        `timeout`. A reply has been seen to go missing on this machine under full load -- a retry,
+        as an operator would, rather than a failed session. Setting a value or selecting a mode
+        is idempotent; a start, stop or reset answers its repeat with a refusal (`_call`)."""
         attempts = 3
         for attempt in range(attempts):
             future = send()
@@ -171,10 +172,22 @@ class RigSession:
             if not r.successful:
                 raise SessionError(f"{node} refused {k}: {r.reason}")
 
-    def _call(self, client, name: str, timeout: float) -> Trigger.Response:
+    def _call(self, client, name: str, timeout: float, done_if_resent: str = "") -> Trigger.Response:
+        """Call a Trigger service (see `_retrying`). Not every one is idempotent: `done_if_resent`
+        is the refusal that, answering a request sent again, means the first one got through and
+        only its reply was lost (a start refused as 'already running') -- taken as success."""
         self.spin_until(client.service_is_ready, timeout, f"service {name}")
-        return self._retrying(lambda: client.call_async(Trigger.Request()), timeout,
-                              f"reply of {name}")
+        sent = []
+
+        def send():
+            sent.append(name)
+            return client.call_async(Trigger.Request())
+        reply = self._retrying(send, timeout, f"reply of {name}")
+        if (not reply.success and done_if_resent and len(sent) > 1
+                and done_if_resent in reply.message):
+            return Trigger.Response(success=True,
+                                    message=f"{reply.message} (the first request's reply was lost)")
+        return reply
 
     # ------------------------------------------------------------------ callbacks
     def _on_truth(self, msg: JointState) -> None:
@@ -261,7 +274,7 @@ class RigSession:
         try:
             self._pause(0.2)  # a latched result of an earlier sweep arrives first: drop it
             got.clear()
-            reply = self._call(start, ident.START_SERVICE, 30.0)
+            reply = self._call(start, ident.START_SERVICE, 30.0, done_if_resent=ident.SWEEP_RUNNING)
             if not reply.success:
                 raise SessionError(f"identification refused to start: {reply.message}")
             self.spin_until(lambda: "text" in got, timeout, "the identification result")
@@ -288,7 +301,7 @@ class RigSession:
                                30.0)
             if reply.success:
                 break
-            if attempt == 0 and "all-stop latched" in reply.message:
+            if attempt == 0 and LATCHED in reply.message:
                 # a trip an instant ago, its state message not here yet: wait for it, reset
                 self.spin_until(lambda: self.safety.get("stopped") == "True", 10.0,
                                 "the selector's all-stop state")
@@ -299,7 +312,8 @@ class RigSession:
 
     def _reset_all_stop(self) -> None:
         for attempt in range(3):
-            reply = self._call(self._sel_reset, contract.SELECTOR_RESET_SERVICE, 30.0)
+            reply = self._call(self._sel_reset, contract.SELECTOR_RESET_SERVICE, 30.0,
+                               done_if_resent=NOT_LATCHED)
             # 'samples are stale' right after a stall of the machine passes by itself: the
             # selector decides again a moment later (any other refusal stands)
             if reply.success or "stale" not in reply.message:
@@ -314,7 +328,8 @@ class RigSession:
         early) is stopped first."""
         name = traj.name
         if self.rec.status is not None and self.rec.status.state == RUNNING:
-            reply = self._call(self._stop, contract.REFERENCE_STOP_SERVICE, 30.0)
+            reply = self._call(self._stop, contract.REFERENCE_STOP_SERVICE, 30.0,
+                               done_if_resent=NOT_RUNNING)
             if not reply.success:
                 raise SessionError(f"reference refused to stop {self.rec.status.trajectory}: "
                                    f"{reply.message}")
@@ -331,7 +346,8 @@ class RigSession:
         # the reference node must see the reset rig before it accepts the start
         deadline = time.monotonic() + 30.0
         while True:
-            reply = self._call(self._start, contract.REFERENCE_START_SERVICE, 30.0)
+            reply = self._call(self._start, contract.REFERENCE_START_SERVICE, 30.0,
+                               done_if_resent=ALREADY_RUNNING)
             if reply.success:
                 break
             if time.monotonic() > deadline:
@@ -344,7 +360,8 @@ class RigSession:
 
     def stop_trajectory(self) -> None:
         """Stop the running trajectory (the reference holds its present position)."""
-        reply = self._call(self._stop, contract.REFERENCE_STOP_SERVICE, 30.0)
+        reply = self._call(self._stop, contract.REFERENCE_STOP_SERVICE, 30.0,
+                           done_if_resent=NOT_RUNNING)
         if not reply.success:
             raise SessionError(f"reference refused to stop: {reply.message}")
         self.spin_until(lambda: self.rec.status is not None and self.rec.status.state != RUNNING,

@@ -44,6 +44,7 @@ START_SERVICE = contract.IDENTIFICATION_START_SERVICE
 ABORT_SERVICE = contract.IDENTIFICATION_ABORT_SERVICE
 PROGRESS_TOPIC = contract.IDENTIFICATION_PROGRESS.name
 RESULT_TOPIC = contract.IDENTIFICATION_RESULT.name
+SWEEP_RUNNING = "a sweep is running"  # the start refused (a session acts on it: experiment.py)
 LATCHED = contract.IDENTIFICATION_RESULT.qos
 
 PARAM_DEFS = (
@@ -133,7 +134,7 @@ class IdentificationNode(Node):
     # ------------------------------------------------------------------ services, safety
     def _on_start(self, request, response):
         if self.sweep is not None and not self.sweep.finished:
-            response.success, response.message = False, "a sweep is running"
+            response.success, response.message = False, SWEEP_RUNNING
             return response
         if self._stopped:
             response.success, response.message = False, "the selector is in all-stop: reset it first"

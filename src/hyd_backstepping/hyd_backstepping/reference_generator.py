@@ -21,6 +21,9 @@ from typing import Optional
 from .trajectories import Limits, RefPoint, Trajectory
 
 IDLE, RUNNING, DONE, STOPPED = "idle", "running", "done", "stopped"
+# refusals of start and stop that a session acts on (experiment.RigSession)
+ALREADY_RUNNING = "is already running"
+NOT_RUNNING = "no trajectory is running"
 
 
 @dataclass(frozen=True)
@@ -82,7 +85,7 @@ class ReferenceGenerator:
         if traj is None:
             return "no trajectory selected"
         if self.state == RUNNING:
-            return f"{traj.name} is already running"
+            return f"{traj.name} {ALREADY_RUNNING}"
         if self.last_x is None:
             return "no sample seen yet: is the rig publishing?"
         off = self.last_x - traj.start
@@ -96,7 +99,7 @@ class ReferenceGenerator:
     def request_stop(self) -> str:
         """Stop and hold the present reference position; '' or why not."""
         if self.state != RUNNING and not self._start_pending:
-            return "no trajectory is running"
+            return NOT_RUNNING
         self._start_pending = False
         if self.state == RUNNING and self._last_sent is not None:
             # points up to _last_sent are out already: hold where the last of them is

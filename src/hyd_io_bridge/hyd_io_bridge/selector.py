@@ -39,6 +39,11 @@ _DIRECTION_PER_VOLT = {1: 1, 4: -1}
 _DIRECTION_FIXED = {3: -1, 5: 1, 2: 0}
 
 
+# Refusals an operator-side session acts on (experiment.RigSession): one text each, imported there.
+NOT_LATCHED = "no all-stop is latched"
+LATCHED = "all-stop latched"
+
+
 @dataclass(frozen=True)
 class SafetyLimits:
     """Read-only safety limits (config/selector.yaml `safety.*`), SI."""
@@ -147,7 +152,7 @@ class Selector:
         """Clear a latched all-stop; '' or why it is refused. The valves stay in mode 2 until a
         mode is requested."""
         if not self.stopped:
-            return "no all-stop is latched"
+            return NOT_LATCHED
         problem = self.persisting_cause(now_ns)
         if problem:
             self._event("refused", f"reset refused: {problem}")
@@ -167,7 +172,7 @@ class Selector:
             self._event("refused", f"mode request refused: {exc}")
             return str(exc), None
         if self.stopped and number != ALL_STOP_MODE:
-            reason = f"all-stop latched ({self.cause}): reset first"
+            reason = f"{LATCHED} ({self.cause}): reset first"
             self._event("refused", f"mode {number} refused: {reason}")
             return reason, None
         self.mode, self.returning = number, False
@@ -210,7 +215,7 @@ class Selector:
     def return_to_start(self) -> str:
         """Run the cylinder back with mode 3 until `start_position`; '' or why not."""
         if self.stopped:
-            return f"all-stop latched ({self.cause}): reset first"
+            return f"{LATCHED} ({self.cause}): reset first"
         if self.manual:
             return "manual override is on"
         s = self.last.sample
