@@ -63,17 +63,18 @@ def test_sweep_converges_everywhere_and_matches_the_true_limit_cycle(rig):
     finally:
         session.rec.recording = False
     assert result["state"] == "done", result["reason"]
+    # the PID test below starts from this result, whatever the comparisons here find
+    shutil.copy(out / "result.yaml", out / "full_sweep.yaml")  # the next sweep overwrites it
     positions = result["positions"]
     assert [p["position_m"] for p in positions] == pytest.approx(SWEEP)
     stamps = np.array(sorted(session.rec.truth))
     x_true = np.array([session.rec.truth[s] for s in stamps])
     t = stamps * 1e-9
-    # the observer's best-effort queue may lose a burst under load (seen: 20 ms in CI); the true
-    # limit cycle below is fitted on the samples it did get, at their stamps
+    # the ground truth is reliable: every sample of every relay window reached the session
     for p in positions:
         t0, t1 = p["window_s"]
         inside = stamps[(stamps >= t0 * 1e9 - 1e3) & (stamps < t1 * 1e9 - 1e3)]
-        assert len(inside) >= 0.9 * (t1 - t0) * 1e3, (p["position_m"], len(inside))
+        assert len(inside) == round((t1 - t0) * 1e3), (p["position_m"], len(inside))
     print(f"\nidentification: {len(positions)} positions, {result['rig_time_s']:.1f} s rig time")
     for p in positions:
         t0, t1 = p["window_s"]
@@ -100,7 +101,6 @@ def test_sweep_converges_everywhere_and_matches_the_true_limit_cycle(rig):
     # the same result as a file, with its plot
     assert yaml.safe_load((out / "result.yaml").read_text()) == result
     assert (out / "result.png").stat().st_size > 10_000
-    shutil.copy(out / "result.yaml", out / "full_sweep.yaml")  # the next sweep overwrites it
 
 
 @pytest.mark.realtime   # an operator's all-stop racing the running sweep: see test/pytest.ini
@@ -156,6 +156,8 @@ def test_all_stop_during_a_sweep_zeroes_the_actuators_at_once_and_aborts_it(rig,
 
 def test_ziegler_nichols_pid_from_the_result_is_stable_on_the_test_set(rig):
     group, session, out = rig
+    if not (out / "full_sweep.yaml").exists():
+        pytest.fail("no identification result to tune the PID from: the sweep test did not finish")
     latched = session.safety.get("stopped") == "True"
     for node in group.nodes:
         if node.name.startswith("identification"):

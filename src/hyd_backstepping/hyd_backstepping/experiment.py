@@ -20,7 +20,6 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -69,6 +68,8 @@ class TrajectoryResult:
     max_u: float           # V, from the controller's diagnostics
     wall_s: float
     faults: int = 0        # controller faults during the run
+    missing: int = 0       # samples of the run whose ground truth never arrived
+
 
     @property
     def error(self) -> np.ndarray:
@@ -85,7 +86,8 @@ class TrajectoryResult:
     def line(self) -> str:
         return (f"{self.name:<16} max |e| {self.max_error * 1e6:7.1f} um   RMS {self.rms_error * 1e6:6.1f} um"
                 f"   max |u| {self.max_u:5.2f} V   ({self.t[-1]:.1f} s rig time, {len(self.t)} samples, "
-                f"{self.wall_s:.1f} s wall, {self.faults} controller faults)")
+                f"{self.wall_s:.1f} s wall, {self.faults} controller faults"
+                + (f", {self.missing} samples without ground truth)" if self.missing else ")"))
 
 
 @dataclass
@@ -110,10 +112,10 @@ class RigSession:
         self.executor.add_node(self.node)
         self.rec = _Recorder()
         n = self.node
-        # The contract's reliability, but a deep queue: an evaluator must see every sample even
-        # when it falls behind for a moment (the rig's own nodes want only the newest).
-        deep_be = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)
-        n.create_subscription(JointState, contract.GROUND_TRUTH.name, self._on_truth, deep_be)
+        # The contract's QoS (reliable, deep): an evaluator must see every sample even when its
+        # process falls behind for a moment.
+        n.create_subscription(JointState, contract.GROUND_TRUTH.name, self._on_truth,
+                              contract.GROUND_TRUTH.qos)
         n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, self._on_diag,
                               contract.DIAGNOSTICS.qos)
         n.create_subscription(String, contract.REFERENCE_STATUS.name, self._on_status,
@@ -343,6 +345,9 @@ class RigSession:
         self.ensure_running()
         self.rec = _Recorder(status=self.rec.status, controller=self.rec.controller,
                              controller_stamp=self.rec.controller_stamp)
+        # Recording from before the start request: the run's first sample can arrive before the
+        # reply does (run_trajectory keeps only the run's stamps).
+        self.rec.recording = True
         # the reference node must see the reset rig before it accepts the start
         deadline = time.monotonic() + 30.0
         while True:
@@ -353,7 +358,6 @@ class RigSession:
             if time.monotonic() > deadline:
                 raise SessionError(f"reference refused to start {name}: {reply.message}")
             self._pause(0.05)
-        self.rec.recording = True
         self.spin_until(lambda: self.rec.status is not None and self.rec.status.trajectory == name
                         and self.rec.status.state in (RUNNING, DONE), 30.0, f"{name} to start")
         return self.rec.status.start_ns
@@ -402,12 +406,15 @@ class RigSession:
         if not stamps:
             raise SessionError(f"no samples of {name} were recorded")
         t = (np.array(stamps) - start_ns) * 1e-9
+        # the run's samples lie on the rig's grid: a gap in the stamps is truth that never came
+        spacing = np.median(np.diff(stamps)) if len(stamps) > 1 else 1
+        missing = int(round((end_ns - start_ns) / spacing)) + 1 - len(stamps)
         x_true = np.array([self.rec.truth[s] for s in stamps])
         x_ref = np.array([traj.at(ti)[0] for ti in t])
         diag = self.rec.controller
         faults = int(diag.get("run_faults", "0"))
         return TrajectoryResult(name, t, x_ref, x_true, float(diag.get("u_max_v", "nan")),
-                                time.monotonic() - wall0, faults)
+                                time.monotonic() - wall0, faults, missing)
 
     def _pause(self, seconds: float) -> None:
         end = time.monotonic() + seconds
