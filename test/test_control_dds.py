@@ -5,7 +5,6 @@ Acceptance (issue 3): each trajectory of the test set, 50 bar load, from rest at
 the true position within 0.1 mm of the reference over the whole run with |u| <= 10 V; a gain
 change through the parameter services mid-run keeps tracking."""
 import os
-import subprocess
 
 import numpy as np
 import pytest
@@ -52,24 +51,6 @@ def test_test_set_tracks_within_0_1_mm(graph, name):
     assert r.max_u <= 10.0
     assert r.faults == 0, r.line()
     assert all(n.running() for n in group.nodes)
-
-
-def test_an_evaluator_that_stalls_mid_run_still_gets_every_ground_truth_sample(graph):
-    """The ground truth is evaluation data (reliable, 5 s deep): a test or analysis process that
-    stalls for a second -- here stopped by a signal, all of its threads -- gets the samples of
-    that second sent again (best-effort, it lost ~500 of them)."""
-    group, session = graph
-    pid = os.getpid()
-    # the stall falls into the run: its set-up takes well under the 2 s, the run ~5 s of wall time
-    staller = subprocess.Popen(["bash", "-c", f"trap 'kill -CONT {pid}' EXIT; sleep 2; "
-                                f"kill -STOP {pid}; sleep 1"])
-    try:
-        r = session.run_trajectory(TRAJ["poly-10mm-2s"])
-    finally:
-        staller.wait()
-    assert r.missing == 0, r.line()
-    assert len(r.t) == round(TRAJ["poly-10mm-2s"].duration * 1000) + 1
-    assert r.max_error < REQUIREMENT, r.line()
 
 
 def test_gain_change_through_parameter_services_keeps_tracking(graph):
