@@ -24,7 +24,7 @@ from hyd_backstepping.main_job import LOAD_PRESSURE, start_graph
 from hyd_backstepping.trajectories import load_trajectory_file
 from hyd_msgs_util import contract, diagnostics
 from hyd_msgs_util.bag_analysis import friction_fit, sample_arrays, tracking_segments
-from hyd_msgs_util.bag_reader import BagError, bag_parts, read, segments_of_stamps, stamp_ns
+from hyd_msgs_util.bag_reader import BagError, bag_parts, read, segments_of_stamps
 from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import ProcessGroup, find_executable, param_args
 
@@ -159,41 +159,6 @@ def test_friction_fit_recovers_the_model_dv_and_fc(ros, tmp_path):
     assert fit.dv == pytest.approx(MODEL["Dv"], rel=0.05)
     assert fit.fc == pytest.approx(MODEL["fc"], rel=0.05)
     assert len(fit.v) == 4
-
-
-def test_a_recorder_stalled_for_a_second_still_gets_every_ground_truth_sample(ros, tmp_path):
-    """The ground truth is evaluation data (reliable, 5 s deep in the simulator): what a recorder
-    could not take while its process stood still is sent again. The measured samples are sensor
-    data (best effort, as from a real rig): their gap shows the stall really cost messages."""
-    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
-    try:
-        rec = start_recorder(group, tmp_path, topics=f"{contract.SAMPLE.name},"
-                             f"{contract.GROUND_TRUTH.name}", **{"split.max_duration_s": 0.0})
-        sim = group.start("hyd_plant_sim", "simulator", param_args({"lockstep": False}))
-        assert sim.wait_for_output("simulated rig up", 20.0)
-        written = recorder_counts(contract.GROUND_TRUTH.name)
-        written.wait(lambda c: c and min(c.values()) >= 1000, 60.0)
-        rec.send(signal.SIGSTOP)   # all of its threads, DDS ones included, for 1 s
-        time.sleep(1.0)
-        rec.send(signal.SIGCONT)
-        time.sleep(1.5)
-        sim.stop()
-        assert rec.stop() == 0, rec.output()
-    finally:
-        group.stop_all()
-    data = read(the_bag(tmp_path))
-    assert not data.lost, data.lost
-
-    def stamps(topic):
-        return np.array(sorted(stamp_ns(m) for _, m in data.messages[topic]))
-    truth, sample = stamps(contract.GROUND_TRUTH.name), stamps(contract.SAMPLE.name)
-    period = int(np.median(np.diff(truth)))   # the rig's sampling period [ns]
-    assert len(truth) > 2500 and np.all(np.diff(truth) == period), \
-        f"ground truth gaps: {np.diff(truth)[np.diff(truth) != period] // period} periods"
-    gap = np.diff(sample).max() / period
-    print(f"\n  stalled recorder: {len(truth)} ground-truth samples, none missing; the measured "
-          f"samples have a {gap:.0f} ms gap ({len(truth) - len(sample)} lost)")
-    assert gap > 200
 
 
 def test_a_killed_recorder_leaves_closed_parts_and_says_what_is_lost(ros, tmp_path):

@@ -55,6 +55,24 @@ def rig(ros, tmp_path_factory):
         group.stop_all()
 
 
+def true_limit_cycle(t: np.ndarray, x: np.ndarray) -> tuple[float, float, int]:
+    """Period [s], amplitude [m] and whole cycles of the simulator's true oscillation in one relay
+    window, from the samples the test's observer got. Its best-effort queue may lose a burst
+    under load (seen in CI: 136 ms of a 575 ms window), and a gap hides crossings of the mean:
+    each gap-free stretch is fitted on its own, the stretches weighted by their cycles."""
+    breaks = np.flatnonzero(np.diff(t) > 1.5 * PERIOD_NS * 1e-9) + 1
+    fits = []
+    for ts, xs in zip(np.split(t, breaks), np.split(x, breaks)):
+        try:
+            fits.append(limit_cycle_from_signal(ts, xs))
+        except ValueError:
+            pass      # a stretch too short for two whole cycles
+    cycles = sum(f.cycles for f in fits)
+    assert fits, f"no two whole cycles of the truth in one stretch reached the test ({len(t)} samples)"
+    return (sum(f.period * f.cycles for f in fits) / cycles,
+            sum(f.amplitude * f.cycles for f in fits) / cycles, cycles)
+
+
 def test_sweep_converges_everywhere_and_matches_the_true_limit_cycle(rig):
     group, session, out = rig
     session.rec.recording = True        # the simulator's true position, every sample
@@ -70,21 +88,17 @@ def test_sweep_converges_everywhere_and_matches_the_true_limit_cycle(rig):
     stamps = np.array(sorted(session.rec.truth))
     x_true = np.array([session.rec.truth[s] for s in stamps])
     t = stamps * 1e-9
-    # the ground truth is reliable: every sample of every relay window reached the session
-    for p in positions:
-        t0, t1 = p["window_s"]
-        inside = stamps[(stamps >= t0 * 1e9 - 1e3) & (stamps < t1 * 1e9 - 1e3)]
-        assert len(inside) == round((t1 - t0) * 1e3), (p["position_m"], len(inside))
     print(f"\nidentification: {len(positions)} positions, {result['rig_time_s']:.1f} s rig time")
     for p in positions:
         t0, t1 = p["window_s"]
         window = (t >= t0 - 1e-6) & (t < t1 - 1e-6)
-        true = limit_cycle_from_signal(t[window], x_true[window])
-        dT = p["t_crit_s"] / true.period - 1
-        dA = p["a_osc_m"] / true.amplitude - 1
+        period, amplitude, seen = true_limit_cycle(t[window], x_true[window])
+        dT = p["t_crit_s"] / period - 1
+        dA = p["a_osc_m"] / amplitude - 1
         print(f"  x {p['position_m'] * 1e3:5.1f} mm: T_crit {p['t_crit_s'] * 1e3:7.2f} ms "
-              f"(true {true.period * 1e3:7.2f}, {dT * 100:+.2f} %), A_osc {p['a_osc_m'] * 1e6:6.1f} um "
-              f"(true {true.amplitude * 1e6:6.1f}, {dA * 100:+.2f} %), {p['cycles']} cycles, "
+              f"(true {period * 1e3:7.2f}, {dT * 100:+.2f} %), A_osc {p['a_osc_m'] * 1e6:6.1f} um "
+              f"(true {amplitude * 1e6:6.1f}, {dA * 100:+.2f} %), {p['cycles']} cycles "
+              f"({seen} in the truth), "
               f"omega_crit {p['omega_crit_rad_s']:.1f} rad/s, 2pi/T {p['omega_osc_rad_s']:.1f}, "
               f"xi {p['xi']:.3f}")
         assert abs(dT) < 0.03 and abs(dA) < 0.03, p

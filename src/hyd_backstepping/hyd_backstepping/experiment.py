@@ -20,6 +20,7 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -70,7 +71,6 @@ class TrajectoryResult:
     faults: int = 0        # controller faults during the run
     missing: int = 0       # samples of the run whose ground truth never arrived
 
-
     @property
     def error(self) -> np.ndarray:
         return self.x_true - self.x_ref
@@ -112,10 +112,12 @@ class RigSession:
         self.executor.add_node(self.node)
         self.rec = _Recorder()
         n = self.node
-        # The contract's QoS (reliable, deep): an evaluator must see every sample even when its
-        # process falls behind for a moment.
-        n.create_subscription(JointState, contract.GROUND_TRUTH.name, self._on_truth,
-                              contract.GROUND_TRUTH.qos)
+        # The contract's reliability, but a deep queue: an evaluator must see every sample even
+        # when it falls behind for a moment (the rig's own nodes want only the newest). Best
+        # effort as published: a reliable 1 kHz reader in this process cost it its service
+        # replies (measured; see TrajectoryResult.missing for what a burst loss leaves out).
+        deep_be = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        n.create_subscription(JointState, contract.GROUND_TRUTH.name, self._on_truth, deep_be)
         n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, self._on_diag,
                               contract.DIAGNOSTICS.qos)
         n.create_subscription(String, contract.REFERENCE_STATUS.name, self._on_status,

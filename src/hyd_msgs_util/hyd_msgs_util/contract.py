@@ -1,10 +1,9 @@
 """The topic contract of the hyd-rig graph: names, standard message types, channels, units, QoS.
 
 Every node takes its topic names, types and QoS from here; README.md's topic table mirrors it.
-Values are SI (m, s, Pa, V); pressures are absolute. QoS follows REP 2003: sensor data
-best-effort keep-last, commands and the simulator's ground truth (evaluation data) reliable, state
-that a late joiner must see (valve pattern, load setpoint, safety state) latched with
-transient_local.
+Values are SI (m, s, Pa, V); pressures are absolute. QoS follows REP 2003: sensor data best-effort
+keep-last, commands reliable, state that a late joiner must see (valve pattern, load setpoint,
+safety state) latched with transient_local.
 """
 from __future__ import annotations
 
@@ -27,14 +26,6 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 """Commands: delivered or visibly not (a best-effort command could vanish silently)."""
-
-EVALUATION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                            reliability=ReliabilityPolicy.RELIABLE,
-                            durability=DurabilityPolicy.VOLATILE)
-"""Data no control loop reads, kept to judge a run (the simulator's ground truth): every sample
-must reach recorders and evaluators. Reliable, so a burst lost while a reader's process stalled is
-sent again from the writer's history (5 s at 1 kHz); keep-last, so a reader that never catches up
-cannot hold the simulator back. Best-effort readers still match."""
 
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -80,7 +71,7 @@ VALVES = Topic("/hyd/actuator/valves", "std_msgs/msg/UInt8MultiArray", LATCHED_Q
                "data: V0..V6 (0/1), V0 first (seed 000 Table 6)", "mode selector / set-up")
 LOAD_PRESSURE = Topic("/hyd/actuator/load_pressure", "sensor_msgs/msg/FluidPressure", LATCHED_QOS,
                       "fluid_pressure: load pressure setpoint p_L,set [Pa abs]", "mode selector / set-up")
-GROUND_TRUTH = Topic("/hyd/sim/ground_truth", "sensor_msgs/msg/JointState", EVALUATION_QOS,
+GROUND_TRUTH = Topic("/hyd/sim/ground_truth", "sensor_msgs/msg/JointState", SENSOR_QOS,
                      "name/position: x [m], v [m/s], p_A, p_B, p_L [Pa abs], alpha [m], "
                      "alpha_dot [m/s]; true, noise-free; same stamp as the sample",
                      "simulator only")
