@@ -158,6 +158,29 @@ def test_sample_timeout_trips():
     assert sel.tick(200 * MS, 0.2) is not None and "no sample" in sel.cause
 
 
+def test_timing_trips_are_told_from_the_others_by_their_cause():
+    """The main job repeats a run after a timing all-stop only (a stall of the machine)."""
+    from hyd_io_bridge.selector import is_timing_cause
+    causes = {}
+    sel = running()
+    sel.tick(200 * MS, 0.2)
+    causes["sample timeout"] = sel.cause
+    sel = running()
+    for k in range(1, 100):                     # samples go on, the controller stays silent
+        if sel.on_sample(sample(k), k * MS, k * 0.001) or sel.tick(k * MS, k * 0.001):
+            break
+    causes["watchdog"] = sel.cause
+    sel = running()
+    sel.on_sample(sample(1, p_a=251e5), MS, 0.001)
+    causes["pressure"] = sel.cause
+    sel = running()
+    sel.on_controller(1 * MS, math.nan, MS, 0.001)
+    causes["bad command"] = sel.cause
+    timing = {k: is_timing_cause(c) for k, c in causes.items()}
+    assert timing == {"sample timeout": True, "watchdog": True, "pressure": False,
+                      "bad command": False}, causes
+
+
 @pytest.mark.parametrize("u", [math.nan, math.inf, 10.5])
 def test_bad_controller_commands_trip(u):
     sel = running()

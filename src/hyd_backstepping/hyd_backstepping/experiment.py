@@ -27,7 +27,7 @@ from std_srvs.srv import Trigger
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from hyd_io_bridge.selector import LATCHED, NOT_LATCHED
+from hyd_io_bridge.selector import LATCHED, NOT_LATCHED, is_timing_cause
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.node_main import make_executor
 from hyd_msgs_util.valve_modes import default_mode_table
@@ -57,7 +57,7 @@ class AllStopDuringRun(SessionError):
     def timing(self) -> bool:
         """Tripped by a watchdog or the sample timeout -- what a stall of the machine trips --
         not by a pressure, an end switch, a bad value or a request."""
-        return "watchdog" in self.cause or self.cause.startswith("no sample")
+        return is_timing_cause(self.cause)
 
 
 @dataclass
@@ -405,11 +405,11 @@ class RigSession:
         self.spin_until(finished, timeout, f"{name} to finish")
         self.rec.recording = False
         stamps = sorted(s for s in self.rec.truth if start_ns <= s <= end_ns)
-        if not stamps:
-            raise SessionError(f"no samples of {name} were recorded")
+        if len(stamps) < 2:
+            raise SessionError(f"{len(stamps) or 'no'} samples of {name} were recorded")
         t = (np.array(stamps) - start_ns) * 1e-9
         # the run's samples lie on the rig's grid: a gap in the stamps is truth that never came
-        spacing = np.median(np.diff(stamps)) if len(stamps) > 1 else 1
+        spacing = np.median(np.diff(stamps))
         missing = int(round((end_ns - start_ns) / spacing)) + 1 - len(stamps)
         x_true = np.array([self.rec.truth[s] for s in stamps])
         x_ref = np.array([traj.at(ti)[0] for ti in t])

@@ -42,6 +42,16 @@ _DIRECTION_FIXED = {3: -1, 5: 1, 2: 0}
 # Refusals an operator-side session acts on (experiment.RigSession): one text each, imported there.
 NOT_LATCHED = "no all-stop is latched"
 LATCHED = "all-stop latched"
+# How the causes of the timing trips read (a watchdog; the sample timeout): what a stall of the
+# machine trips, which an operator repeats a run after (see is_timing_cause).
+WATCHDOG = "watchdog"
+NO_SAMPLE = "no sample for"
+
+
+def is_timing_cause(cause: str) -> bool:
+    """True for an all-stop by a watchdog or the sample timeout -- not by a pressure, an end
+    switch, a bad value or a request."""
+    return WATCHDOG in cause or cause.startswith(NO_SAMPLE)
 
 
 @dataclass(frozen=True)
@@ -272,7 +282,7 @@ class Selector:
         if self.last.sample_time is not None and (
                 now_ns - self.last.sample_time > lim.sample_timeout_s * 1e9
                 or wall - self.last.sample_wall > max(lim.wall_watchdog_s, lim.sample_timeout_s)):
-            return self.all_stop(f"no sample for {(now_ns - self.last.sample_time) * 1e-6:.0f} ms "
+            return self.all_stop(f"{NO_SAMPLE} {(now_ns - self.last.sample_time) * 1e-6:.0f} ms "
                                  f"({wall - self.last.sample_wall:.1f} s of wall time)")
         if self.automatic and self.last.sample_time is not None:
             # the controller must answer: judged from the later of its last command and the
@@ -287,20 +297,20 @@ class Selector:
                     # the controller answered the newest sample: it is the samples that stopped
                     # (same trip, same time; the cause an operator needs is the missing samples)
                     return self.all_stop(
-                        f"no sample for {(now_ns - self.last.sample_time) * 1e-6:.0f} ms, so no "
-                        f"controller command either: watchdog")
+                        f"{NO_SAMPLE} {(now_ns - self.last.sample_time) * 1e-6:.0f} ms, so no "
+                        f"controller command either: {WATCHDOG}")
                 return self.all_stop(f"controller command stale (none for "
-                                     f"{(now_ns - ref_t) * 1e-6:.0f} ms): watchdog")
+                                     f"{(now_ns - ref_t) * 1e-6:.0f} ms): {WATCHDOG}")
             if wall - ref_w > lim.wall_watchdog_s:
                 gone = wall - self.last.sample_wall
                 if gone > lim.wall_watchdog_s / 2:
                     # nothing came for most of the wait either (an unanswered sample is sent
                     # again every few 100 ms; its last one may not have reached the controller):
                     # it is the samples that stopped
-                    return self.all_stop(f"no sample for {gone:.1f} s of wall time, so no "
-                                         f"controller command either: wall-clock watchdog")
+                    return self.all_stop(f"{NO_SAMPLE} {gone:.1f} s of wall time, so no "
+                                         f"controller command either: wall-clock {WATCHDOG}")
                 return self.all_stop(f"controller command stale (none for {wall - ref_w:.1f} s "
-                                     f"of wall time): wall-clock watchdog")
+                                     f"of wall time): wall-clock {WATCHDOG}")
         return None
 
     # ------------------------------------------------------------------ checks
