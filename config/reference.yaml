@@ -5,7 +5,8 @@ reference:
     trajectory: sine-5mm-0.2Hz   # selected trajectory; set it live to select another
     autostart: false             # start the selected trajectory at the first sample (read-only)
     rate_hz: 1000.0              # Hz, control rate (read-only)
-    lead_periods: 20             # the reference for stamp t is sent with the sample of t - 20 ms (read-only)
+    lead_periods: 200            # the reference for stamp t is sent with the sample batch of t - 0.2 s:
+                                 # a chunk may come up to ~0.15 s late without starving the controller (read-only)
     limits:
       max_acceleration: 0.1      # m/s^2, largest accepted reference acceleration
       speed_fraction: 1.0        # accepted speed: this fraction of K_Q alpha_max / A1 = 12.7 mm/s

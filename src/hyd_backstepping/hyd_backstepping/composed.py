@@ -5,7 +5,8 @@
 rclpy pays per message and per process: on a 2-core machine a graph of 1 kHz nodes, one process
 each, is CPU-bound (README, Benchmarks). Composed, the nodes are the same classes with the same
 parameters, topics and services as when run alone -- only the process is shared, so the graph's
-contract does not change. `--lockstep` runs the simulator in lockstep and the other nodes on its
+contract does not change. Once up, the process raises itself to real time as any loop process
+does (config/realtime.yaml). `--lockstep` runs the simulator in lockstep and the other nodes on its
 /clock. Without the selector in `--nodes`, the controller's output is remapped straight to the
 actuator topic (a bench set-up without the safety gate). Stops cleanly on SIGINT and SIGTERM.
 """
@@ -21,7 +22,7 @@ from rclpy.parameter import Parameter
 from hyd_msgs_util import contract
 from hyd_msgs_util.config_files import ConfigError
 from hyd_msgs_util.node_main import (EXIT_CONFIG, EXIT_OK, init_with_signal_stop, make_executor,
-                                    spin_until_shutdown)
+                                    raise_when_up, spin_until_shutdown)
 from hyd_msgs_util.rig_errors import StartupError
 
 NODES = ("simulator", "selector", "reference", "controller")
@@ -64,7 +65,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             executor.add_node(node)
         print(f"composed: {', '.join(opts.nodes)} in one process "
               f"({'lockstep' if opts.lockstep else 'real time'})", flush=True)
-        spin_until_shutdown(executor)
+        # the process closes the loop: it is raised to real time as its first loop node's
+        # realtime.* parameters say (they are the same config/realtime.yaml for all of them)
+        when_up = next((f for f in map(raise_when_up, nodes) if f is not None), None)
+        spin_until_shutdown(executor, when_up=when_up)
     except (ConfigError, StartupError) as exc:
         print(f"composed: configuration error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_CONFIG

@@ -2,9 +2,10 @@
 
     ros2 run hyd_backstepping controller [--ros-args -p use_sim_time:=true]
 
-For every measured sample it waits for the reference of the same stamp (the reference node sends
-it one period ahead), runs the backstepping law and publishes the pump voltage on
-/hyd/control/pump_voltage, stamped with the sample's stamp. Safe states:
+For every measured sample it takes the reference point of the same stamp (the reference node sends
+them in chunks, 0.2 s ahead), runs the backstepping law and publishes the pump voltage on
+/hyd/control/pump_voltage, stamped with the sample's stamp (and, for the observers, the same
+commands in batches on /hyd/control/pump_voltage/batch). Safe states:
 - a sample older than `stale_after_s` (by this node's clock), or no sample for that long, gives
   0 V and a fault on /diagnostics;
 - no reference for a sample within `reference_timeout_s`: the newest reference is carried forward
@@ -25,10 +26,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
 
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.node_main import run_node
+from hyd_msgs_util.loop_params import LOOP_CONFIG, RATE_DEF, REALTIME_CONFIG, REALTIME_DEFS
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
+from hyd_msgs_util.sample_clock import clock_restarted
+from hyd_msgs_util.series_publisher import SeriesPublisher
 from hyd_plant_sim.model_params import model_param_defs
 from hyd_plant_sim.rig_params import from_mapping
 
@@ -44,7 +49,7 @@ REFERENCE_WAIT_WALL_S = 0.3
 the selector's wall watchdog, so a missing reference ends in this node's 0 V, not in an all-stop."""
 RESTART_HORIZON_NS = 1_000_000_000
 """After a clock restart, references up to this far ahead of the new clock are kept."""
-CONFIG_FILES = ("rig_model.yaml", "control_loop.yaml", "controller.yaml")
+CONFIG_FILES = ("rig_model.yaml", LOOP_CONFIG, REALTIME_CONFIG, "controller.yaml")
 
 _GAIN_DOC = {
     "k1": ("position error gain", "1/s", 1e-3, 1e4), "k2": ("velocity error gain", "1/s", 1e-3, 1e6),
@@ -61,12 +66,13 @@ GAIN_DEFS = tuple(
     for n in GAIN_NAMES)
 
 COMMON_DEFS = (
-    ParamDef("rate_hz", "control rate (= sample rate)", "Hz", 10.0, 10000.0, read_only=True),
+    RATE_DEF,
     ParamDef("stale_after_s", "a sample older than this, or none for this long: 0 V and a fault",
              "s", 1e-3, 10.0),
     ParamDef("reference_timeout_s", "how long a sample waits for its reference", "s", 1e-4, 1.0),
     ParamDef("reference_max_age_s", "carry the last reference forward at most this far", "s",
              0.0, 0.1),
+    *REALTIME_DEFS,
 )
 """Parameters every tracking controller node has (the safe-state machinery; control_loop.yaml)."""
 
@@ -113,17 +119,22 @@ class ControllerNode(Node):
         self.stats = TrackingStats()
         self.pub_u = self.create_publisher(JointState, contract.CONTROL_COMMAND.name,
                                            contract.CONTROL_COMMAND.qos)
+        self.u_batch = SeriesPublisher(self, contract.CONTROL_COMMAND_BATCH, [contract.PUMP_CHANNEL],
+                                       self.period_ns)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos)
         self.create_subscription(JointState, contract.SAMPLE.name, self._on_sample,
-                                 contract.NEWEST_SAMPLE_QOS)
-        self.create_subscription(JointState, contract.REFERENCE.name, self._on_reference,
-                                 contract.REFERENCE.qos)
+                                 contract.NEWEST_SAMPLE_QOS, raw=True)
+        self.create_subscription(JointTrajectory, contract.REFERENCE.name, self._on_reference,
+                                 contract.REFERENCE.qos, raw=True)
         self.create_subscription(String, contract.REFERENCE_STATUS.name, self._on_status,
                                  contract.REFERENCE_STATUS.qos)
         # watchdogs run on the steady clock: they must fire even if the (simulated) clock stops
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.002, self._watchdog, clock=steady)
+        # 100 Hz: in real time the next sample resolves a waiting one anyway; this timer ends
+        # the wait in lockstep and notices samples that stopped (a 500 Hz timer cost the
+        # loop's core a few per cent)
+        self.create_timer(0.01, self._watchdog, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self._pending = None            # (sample, wall time it arrived) waiting for its reference
         self._last_stamp: int | None = None
@@ -168,18 +179,21 @@ class ControllerNode(Node):
             self.ctrl.set_gains(gains_from_mapping(self.params.values), self.params["gain_ramp_s"])
 
     # ------------------------------------------------------------------ inputs
-    def _on_reference(self, msg: JointState) -> None:
+    def _on_reference(self, data: bytes) -> None:
         try:
-            stamp, point = messages.reference_from_msg(msg)
+            points = messages.reference_chunk_from_bytes(data)
         except messages.MessageError as exc:
             self._bad_inputs += 1
-            self.get_logger().warning(f"ignoring reference: {exc}", throttle_duration_sec=1.0)
+            self.get_logger().warning(f"ignoring reference chunk: {exc}", throttle_duration_sec=1.0)
             return
-        self.refs.add(stamp, point)
-        if self._pending is not None and self._pending[0].stamp_ns == stamp:
-            sample, _ = self._pending
-            self._pending = None
-            self._control(sample, point)
+        for stamp, point in points:
+            self.refs.add(stamp, point)
+        if self._pending is not None:
+            point = self.refs.exact(self._pending[0].stamp_ns)
+            if point is not None:
+                sample, _ = self._pending
+                self._pending = None
+                self._control(sample, point)
 
     def _on_status(self, msg: String) -> None:
         try:
@@ -192,9 +206,9 @@ class ControllerNode(Node):
             self._run_faults = 0
         self._trajectory = st.trajectory if st.state in (RUNNING, DONE) else ""
 
-    def _on_sample(self, msg: JointState) -> None:
+    def _on_sample(self, data: bytes) -> None:
         try:
-            s = messages.sample_from_msg(msg)
+            s = messages.sample_from_bytes(data)
         except messages.MessageError as exc:
             self._bad_inputs += 1
             self.get_logger().warning(f"ignoring sample: {exc}", throttle_duration_sec=1.0)
@@ -205,14 +219,14 @@ class ControllerNode(Node):
                 # a re-sent sample (lockstep: the answer may have been lost): answer it again,
                 # the same way, without running the law twice
                 if self._last_sent is not None and self._last_sent[0] == s.stamp_ns:
-                    self.pub_u.publish(messages.pump_voltage_msg(self._last_sent[1], s.stamp_ns))
+                    self.pub_u.publish(messages.pump_voltage_bytes(self._last_sent[1], s.stamp_ns))
                 else:
                     self.get_logger().warning(
                         f"sample {s.stamp_ns} again, not answered yet (pending: "
                         f"{self._pending is not None})", throttle_duration_sec=1.0)
                 return
-            if (s.stamp_ns <= self._last_stamp  # back, or the same stamp with other readings
-                    or (s.stamp_ns - self._last_stamp) % self.period_ns):
+            if clock_restarted(self._last_stamp, self._last_sample.values(), s.stamp_ns,
+                               s.values(), self.period_ns):
                 # the rig's clock restarted or changed phase (a simulator reset): the references
                 # held for the old clock are worthless, the observers start again
                 self.get_logger().info("sample clock restarted (simulator reset): observers restart")
@@ -245,7 +259,12 @@ class ControllerNode(Node):
         """The nearest reference carried to the sample's stamp, or None after a 0 V answer."""
         point = self.refs.extrapolated(s.stamp_ns, int(self.params["reference_max_age_s"] * 1e9))
         if point is None:
-            self._safe(s.stamp_ns, "no reference for the sample")
+            newest = self.refs.newest()
+            why = ("awaiting the reference node's points for the restarted clock"
+                   if self.refs.awaiting_stream else
+                   "no points" if newest is None else
+                   f"newest point {(newest - s.stamp_ns) * 1e-6:+.0f} ms from it")
+            self._safe(s.stamp_ns, f"no reference for the sample ({why})")
         else:
             self._extrapolated += 1
         return point
@@ -273,6 +292,7 @@ class ControllerNode(Node):
             # samples stopped coming: 0 V, stamped with the last sample, so that it can never
             # count as the answer to a new one
             self._safe(self._last_stamp, f"no sample for {(now - self._last_arrival) * 1e-6:.0f} ms")
+        self.u_batch.poll()
 
     # ------------------------------------------------------------------ output
     def _control(self, s, point) -> None:
@@ -286,7 +306,9 @@ class ControllerNode(Node):
         self._send(out.u, s.stamp_ns)
 
     def _safe(self, stamp_ns: int, reason: str) -> None:
-        if reason != self._fault:
+        # logged when the kind of fault changes (what precedes the details in brackets): a log
+        # call costs the loop tens of microseconds even when throttled
+        if reason.split(" (")[0] != self._fault.split(" (")[0]:
             self.get_logger().error(f"fault: {reason}: 0 V", throttle_duration_sec=1.0)
         self._fault = reason
         self._fault_count += 1
@@ -297,7 +319,8 @@ class ControllerNode(Node):
     def _send(self, u: float, stamp_ns: int) -> None:
         self._commands += 1
         self._last_sent = (stamp_ns, u)
-        self.pub_u.publish(messages.pump_voltage_msg(u, stamp_ns))
+        self.pub_u.publish(messages.pump_voltage_bytes(u, stamp_ns))
+        self.u_batch.add(stamp_ns, (u,))
 
     def _publish_diagnostics(self) -> None:
         level = diagnostics.ERROR if self._fault else diagnostics.OK

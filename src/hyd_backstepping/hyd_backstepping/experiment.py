@@ -6,8 +6,9 @@ node, starts it, and records the true position by stamp until the reference repo
 The figures are the acceptance's: max and RMS of the true (unquantised) position minus the
 reference over the whole run -- the reference evaluated from the same trajectory definition the
 reference node uses, at the same stamps -- and max |u| as the controller reports it in its
-diagnostics. It subscribes to one 1 kHz topic only, so that watching costs the real-time graph
-little CPU. Used by the main job and by the closed-loop tests.
+diagnostics. It reads the true position in its 50 Hz batches (/hyd/sim/ground_truth) and no
+loop topic, so that watching costs the real-time graph little CPU -- and, reliable at that rate,
+it gets every sample's truth. Used by the main job and by the closed-loop tests.
 """
 from __future__ import annotations
 
@@ -20,16 +21,16 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from hyd_io_bridge.selector import LATCHED, NOT_LATCHED, is_timing_cause
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.node_main import make_executor
+from hyd_msgs_util.sample import GROUND_TRUTH_CHANNELS
 from hyd_msgs_util.valve_modes import default_mode_table
 
 from .reference_generator import ALREADY_RUNNING, DONE, NOT_RUNNING, RUNNING, Status
@@ -112,12 +113,10 @@ class RigSession:
         self.executor.add_node(self.node)
         self.rec = _Recorder()
         n = self.node
-        # The contract's reliability, but a deep queue: an evaluator must see every sample even
-        # when it falls behind for a moment (the rig's own nodes want only the newest). Best
-        # effort as published: a reliable 1 kHz reader in this process cost it its service
-        # replies (measured; see TrajectoryResult.missing for what a burst loss leaves out).
-        deep_be = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)
-        n.create_subscription(JointState, contract.GROUND_TRUTH.name, self._on_truth, deep_be)
+        # Batches of 20 samples, reliable (5 s deep): an evaluator that falls behind for a
+        # moment still gets every sample (TrajectoryResult.missing counts any that did not come).
+        n.create_subscription(JointTrajectory, contract.GROUND_TRUTH.name, self._on_truth,
+                              contract.GROUND_TRUTH.qos, raw=True)
         n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, self._on_diag,
                               contract.DIAGNOSTICS.qos)
         n.create_subscription(String, contract.REFERENCE_STATUS.name, self._on_status,
@@ -194,10 +193,15 @@ class RigSession:
         return reply
 
     # ------------------------------------------------------------------ callbacks
-    def _on_truth(self, msg: JointState) -> None:
-        if self.rec.recording:
-            stamp = messages.ns_from_time(msg.header.stamp)
-            self.rec.truth[stamp] = msg.position[0]
+    def _on_truth(self, data: bytes) -> None:
+        if not self.rec.recording:
+            return
+        try:
+            _, rows = messages.series_from_bytes(data, GROUND_TRUTH_CHANNELS)
+        except messages.MessageError:
+            return  # not the simulator's (the contract's channels are checked)
+        for stamp, values in rows:
+            self.rec.truth[stamp] = values[0]
             if stamp > self.rec.newest:
                 self.rec.newest = stamp
 

@@ -32,8 +32,10 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util.loop_params import LOOP_CONFIG, RATE_DEF, REALTIME_CONFIG, REALTIME_DEFS
 from hyd_msgs_util.node_main import run_node
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
+from hyd_msgs_util.series_publisher import SeriesPublisher
 
 from . import identification_result as result_file
 from .identification import ABORTED, DONE, IdentificationSettings, RelaySweep
@@ -73,6 +75,8 @@ PARAM_DEFS = (
     ParamDef("stale_after_s", "a sample older than this during a sweep aborts it", "s",
              1e-3, 10.0),
     ParamDef("output_dir", "result.yaml and result.png are written here", kind=str),
+    RATE_DEF,
+    *REALTIME_DEFS,
 )
 
 
@@ -103,21 +107,26 @@ def _validate(v: Mapping[str, Any]) -> str:
 class IdentificationNode(Node):
     def __init__(self, **node_options) -> None:
         super().__init__(NODE_NAME, **node_options)
-        self.params = ParameterBinder(self, PARAM_DEFS, ("io_bridge.yaml", "identification.yaml"),
+        self.params = ParameterBinder(self, PARAM_DEFS, ("io_bridge.yaml", LOOP_CONFIG,
+                                                         REALTIME_CONFIG, "identification.yaml"),
                                       validate=_validate)
         self.pub_u = self.create_publisher(JointState, contract.CONTROL_COMMAND.name,
                                            contract.CONTROL_COMMAND.qos)
+        self.u_batch = SeriesPublisher(self, contract.CONTROL_COMMAND_BATCH, [contract.PUMP_CHANNEL],
+                                       int(round(1e9 / self.params["rate_hz"])))
         self.pub_progress = self.create_publisher(String, PROGRESS_TOPIC, LATCHED)
         self.pub_result = self.create_publisher(String, RESULT_TOPIC, LATCHED)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos)
         self.create_subscription(JointState, contract.SAMPLE.name, self._on_sample,
-                                 contract.NEWEST_SAMPLE_QOS)
+                                 contract.NEWEST_SAMPLE_QOS, raw=True)
         self.create_subscription(DiagnosticStatus, contract.SAFETY_STATE.name, self._on_safety,
                                  contract.SAFETY_STATE.qos)
         self.create_service(Trigger, START_SERVICE, self._on_start)
         self.create_service(Trigger, ABORT_SERVICE, self._on_abort)
-        self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.create_timer(0.05, self.u_batch.poll, clock=steady)
         self.sweep: Optional[RelaySweep] = None
         self._stopped = False           # the selector's all-stop is latched
         self._last: Optional[tuple[int, float]] = None   # (stamp, u) last answered
@@ -168,9 +177,9 @@ class IdentificationNode(Node):
         self.sweep.abort(why)
 
     # ------------------------------------------------------------------ the loop
-    def _on_sample(self, msg: JointState) -> None:
+    def _on_sample(self, data: bytes) -> None:
         try:
-            s = messages.sample_from_msg(msg)
+            s = messages.sample_from_bytes(data)
         except messages.MessageError as exc:
             self._bad += 1
             self.get_logger().warning(f"ignoring sample: {exc}", throttle_duration_sec=1.0)
@@ -180,7 +189,7 @@ class IdentificationNode(Node):
             return
         self._samples += 1
         if self._last is not None and s.stamp_ns == self._last[0]:
-            self.pub_u.publish(messages.pump_voltage_msg(self._last[1], s.stamp_ns))  # re-sent
+            self.pub_u.publish(messages.pump_voltage_bytes(self._last[1], s.stamp_ns))  # re-sent
             return
         u = 0.0
         sweep = self.sweep
@@ -205,7 +214,8 @@ class IdentificationNode(Node):
                 if sweep.finished:
                     u = 0.0
         self._last = (s.stamp_ns, u)
-        self.pub_u.publish(messages.pump_voltage_msg(u, s.stamp_ns))
+        self.pub_u.publish(messages.pump_voltage_bytes(u, s.stamp_ns))
+        self.u_batch.add(s.stamp_ns, (u,))
         if sweep is not None and sweep.finished:
             self._finish()  # after the answer: writing the files and the plot takes a while
 

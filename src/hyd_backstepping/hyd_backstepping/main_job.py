@@ -147,7 +147,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             session = RigSession("main_job")
             session.wait_for_graph()
             if recorder is not None:
-                session.wait_for_recorder([contract.SAMPLE.name, contract.PUMP_VOLTAGE.name])
+                session.wait_for_recorder([contract.SAMPLE_BATCH.name,
+                                           contract.PUMP_VOLTAGE_BATCH.name])
             session.prepare_rig(LOAD_PRESSURE)
             for name in names:
                 traj = trajectories[name]

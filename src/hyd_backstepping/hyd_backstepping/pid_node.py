@@ -21,6 +21,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from hyd_msgs_util import contract
+from hyd_msgs_util.loop_params import LOOP_CONFIG, REALTIME_CONFIG
 from hyd_msgs_util.node_main import run_node
 from hyd_msgs_util.rig_errors import StartupError
 from hyd_msgs_util.ros_params import ParamDef
@@ -56,7 +57,7 @@ def gains_of(v: Mapping[str, Any]) -> PidGains:
 class PidNode(ControllerNode):
     NODE_NAME = NODE_NAME
     PARAM_DEFS = PID_DEFS
-    CONFIG_FILES = ("control_loop.yaml", "pid.yaml")
+    CONFIG_FILES = (LOOP_CONFIG, REALTIME_CONFIG, "pid.yaml")
     LABEL = "PID position control"
 
     def __init__(self, **node_options) -> None:

@@ -8,15 +8,18 @@ stamp from t on that was never sent (after the first sample: t .. t + lead T). A
 takes effect at the first stamp not yet sent, i.e. `lead` periods after the request. Idle,
 stopped or done, the reference holds a position at rest. A start is refused (with the reason) unless the piston rests
 within `start_tolerance` of the trajectory's start. The rig restarted (a simulator reset) when a
-stamp is earlier than the last one, off the grid of the stamps already sent, or the position
-moved by more than `max_jump` plus what the rig can travel at full speed since the last sample:
-the generator then goes idle, holds where the piston is, and sends from the new stamp on.
+stamp begins a new clock (sample_clock.clock_restarted: the rule the controller follows too --
+earlier than the last one, off its grid, or the same stamp with other readings), or the
+position moved by more than `max_jump` plus what the rig can travel at full speed since the last
+sample: the generator then goes idle, holds where the piston is, and sends from the new stamp on.
 No rclpy import.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Sequence
+
+from hyd_msgs_util.sample_clock import clock_restarted
 
 from .trajectories import Limits, RefPoint, Trajectory
 
@@ -59,6 +62,7 @@ class ReferenceGenerator:
         self.last_x: Optional[float] = None
         self._start_pending = False
         self._last_stamp: Optional[int] = None
+        self._last_readings: Optional[Sequence[float]] = None
         self._last_sent: Optional[int] = None
 
     # ------------------------------------------------------------------ requests
@@ -117,11 +121,13 @@ class ReferenceGenerator:
             return self.selected.at((stamp_ns - self.start_ns) * 1e-9)
         return (self.hold if self.hold is not None else 0.0, 0.0, 0.0, 0.0)
 
-    def on_sample(self, stamp_ns: int, x: float) -> list[tuple[int, RefPoint]]:
-        """Points (stamp, reference) to publish after the sample stamped `stamp_ns` at position x."""
+    def on_sample(self, stamp_ns: int, x: float,
+                  readings: Optional[Sequence[float]] = None) -> list[tuple[int, RefPoint]]:
+        """Points (stamp, reference) to publish after the sample stamped `stamp_ns` at position x
+        (`readings`: all its channel values, to tell a re-sent sample from a restarted rig's)."""
         if self._last_stamp is not None and (
-                stamp_ns < self._last_stamp
-                or (stamp_ns - self._last_stamp) % self.period_ns != 0
+                clock_restarted(self._last_stamp, self._last_readings, stamp_ns, readings,
+                                self.period_ns)
                 or (self.last_x is not None and abs(x - self.last_x) > self.max_jump
                     + self.limits.max_speed * (stamp_ns - self._last_stamp) * 1e-9)):
             # the rig restarted: forget the run, hold where the piston is, send from here on
@@ -131,6 +137,7 @@ class ReferenceGenerator:
             self.hold = x
         self.last_x = x
         self._last_stamp = stamp_ns
+        self._last_readings = readings
         first = stamp_ns if self._last_sent is None else max(self._last_sent + self.period_ns,
                                                             stamp_ns)
         if self._start_pending and self.selected is not None:

@@ -1,13 +1,18 @@
-"""ROS node `reference`: publishes x_d and its first three derivatives at the control rate.
+"""ROS node `reference`: the reference trajectory x_d, v_d, a_d, in chunks sent ahead.
 
     ros2 run hyd_backstepping reference --ros-args -p trajectory:=poly-10mm-2s -p autostart:=true
 
-Timed by the measured samples (see reference_generator): for every sample it publishes the point
-for the next sampling instant, analytic, not differentiated. Trajectories come from
+Timed by the measured samples (see reference_generator), which it reads in their batches
+(/hyd/sample/batch, 50 Hz) -- not at the sample rate: for each batch it publishes one chunk
+(`trajectory_msgs/JointTrajectory`, as ros2_control's joint trajectory controller takes them)
+with the points up to `lead_periods` (0.2 s) after the newest sample, analytic, not
+differentiated, each chunk continuing where the last one ended. So a chunk that comes late never
+leaves the controller without points: it holds 0.2 s of them. Trajectories come from
 `trajectory_file` (default config/trajectories.yaml); `trajectory` selects one -- a set that names an
 unknown trajectory, or one that leaves the stroke or exceeds the rig's speed (K_Q alpha_max / A1 at
 full pump flow, from the model parameters) or `limits.max_acceleration`, is refused with the reason.
-Services: /hyd/reference/start, /hyd/reference/stop (std_srvs/Trigger). Status: /hyd/reference/status.
+Services: /hyd/reference/start, /hyd/reference/stop (std_srvs/Trigger); both take effect at the
+first point not sent yet, `lead_periods` after the request. Status: /hyd/reference/status.
 """
 from __future__ import annotations
 
@@ -15,9 +20,9 @@ from typing import Any, Mapping
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.config_files import config_path
@@ -70,13 +75,14 @@ class ReferenceNode(Node):
         if problem:
             raise StartupError(f"parameter trajectory: {problem}")
         self._autostart = v["autostart"]
-        self.pub_ref = self.create_publisher(JointState, contract.REFERENCE.name, contract.REFERENCE.qos)
+        self.pub_ref = self.create_publisher(JointTrajectory, contract.REFERENCE.name,
+                                             contract.REFERENCE.qos)
         self.pub_status = self.create_publisher(String, contract.REFERENCE_STATUS.name,
                                                 contract.REFERENCE_STATUS.qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos)
-        self.create_subscription(JointState, contract.SAMPLE.name, self._on_sample,
-                                 contract.NEWEST_SAMPLE_QOS)
+        self.create_subscription(JointTrajectory, contract.SAMPLE_BATCH.name, self._on_samples,
+                                 contract.SAMPLE_BATCH.qos, raw=True)
         self.create_service(Trigger, contract.REFERENCE_START_SERVICE, self._on_start)
         self.create_service(Trigger, contract.REFERENCE_STOP_SERVICE, self._on_stop)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -121,20 +127,29 @@ class ReferenceNode(Node):
             self._publish_status()
 
     # ------------------------------------------------------------------ samples, services
-    def _on_sample(self, msg: JointState) -> None:
+    def _on_samples(self, data: bytes) -> None:
         try:
-            s = messages.sample_from_msg(msg)
+            samples = messages.samples_from_batch(data)
         except messages.MessageError as exc:
             self._bad_samples += 1
-            self.get_logger().warning(f"ignoring sample: {exc}", throttle_duration_sec=1.0)
+            self.get_logger().warning(f"ignoring sample batch: {exc}", throttle_duration_sec=1.0)
             return
-        if self._autostart and self.gen.last_x is None:
-            self.gen.last_x = s.x
-            reason = self.gen.request_start()
-            if reason:
-                self.get_logger().error(f"autostart refused: {reason}")
-        for stamp, point in self.gen.on_sample(s.stamp_ns, s.x):
-            self.pub_ref.publish(messages.reference_msg(point, stamp))
+        chunk: list = []
+        for s in samples:
+            if self._autostart and self.gen.last_x is None:
+                self.gen.last_x = s.x
+                reason = self.gen.request_start()
+                if reason:
+                    self.get_logger().error(f"autostart refused: {reason}")
+            restarts = self.gen.restarts
+            points = self.gen.on_sample(s.stamp_ns, s.x, s.values())
+            if self.gen.restarts != restarts and chunk:
+                # the rig restarted within the batch: what went before is the old clock's
+                self.pub_ref.publish(messages.reference_chunk_bytes(chunk))
+                chunk = []
+            chunk += points
+        if chunk:
+            self.pub_ref.publish(messages.reference_chunk_bytes(chunk))
         self._publish_status()
 
     def _on_start(self, request, response):

@@ -10,16 +10,25 @@ from .trajectories import RefPoint
 
 
 class ReferenceBuffer:
-    """The latest reference points by stamp (a few periods' worth), and which of them belong to
-    the reference node's present clock.
+    """The latest reference points by stamp, and which of them belong to the reference node's
+    present clock.
 
     The reference node sends points in stamp order on the rig's period grid; a point at or before
     the previous one, or off its grid, means the node restarted its clock (it saw the rig reset)
-    and begins a new *stream*. Stamps alone cannot tell the streams apart: an old run that was
-    still short (a reset early in a graph's life, or after the rig process restarted) left its
-    points at the very stamps the new run starts with."""
+    and begins a new *stream* -- the points of older streams are worthless from then on and are
+    dropped. Stamps alone cannot tell the streams apart: an old run that was still short (a reset
+    early in a graph's life, or after the rig process restarted) left its points at the very
+    stamps the new run starts with; and the points the reference node sent for the old clock
+    just before it saw the restart may still arrive after this node saw it (they are sent 0.2 s
+    ahead: seen in real time, the old run's hold taken -- extrapolated -- for the new run's
+    samples, 10 V and 0.6 mm). So after a clock restart without a new stream (`restart_clock`),
+    points that continue the old stream are ignored until the new stream begins. (The new
+    stream's first points cannot come before the new clock's first sample: the reference node
+    makes them from that sample's batch, which the rig sends after the sample itself.)"""
 
-    def __init__(self, period_ns: int, keep: int = 256):
+    def __init__(self, period_ns: int, keep: int = 1024):
+        # keep: the reference node sends its chunks 0.2 s (200 points) ahead; a second of points
+        # holds those and the recent past the extrapolation may fall back on
         self.period_ns = period_ns
         self.keep = keep
         self._points: "OrderedDict[int, RefPoint]" = OrderedDict()
@@ -29,13 +38,25 @@ class ReferenceBuffer:
         """Arrival number of the newest point (counts every add)."""
         self.stream_start = 0
         """Arrival number of the first point of the present stream."""
+        self.awaiting_stream = False
+        """After a clock restart: points continuing the old stream are ignored (see class doc)."""
+        self.ignored = 0
+        """Points ignored so far as the old clock's."""
 
     def add(self, stamp_ns: int, point: RefPoint) -> None:
-        self.seq += 1
         last = self._last_added
-        if last is not None and (stamp_ns <= last or (stamp_ns - last) % self.period_ns):
-            self.stream_start = self.seq
+        new_stream = last is not None and (stamp_ns <= last or (stamp_ns - last) % self.period_ns)
         self._last_added = stamp_ns
+        if new_stream:
+            self._points.clear()
+            self._arrived.clear()
+            self.awaiting_stream = False
+        elif self.awaiting_stream:
+            self.ignored += 1
+            return
+        self.seq += 1
+        if new_stream:
+            self.stream_start = self.seq
         self._points[stamp_ns] = point
         self._arrived[stamp_ns] = self.seq
         self._points.move_to_end(stamp_ns)
@@ -50,7 +71,9 @@ class ReferenceBuffer:
         Any other point is the old clock's, taken or extrapolated it would kick the first
         commands of the restarted loop (seen: 10 V, 160 um), so without such a stream nothing
         is kept and the new clock's first sample waits for its own point."""
-        first = self.stream_start if self.stream_start > seq_at_last_sample else self.seq + 1
+        fresh = self.stream_start > seq_at_last_sample
+        first = self.stream_start if fresh else self.seq + 1
+        self.awaiting_stream = not fresh
         for s in list(self._points):
             if ((s - stamp_ns) % self.period_ns or not stamp_ns <= s <= stamp_ns + horizon_ns
                     or self._arrived.get(s, -1) < first):

@@ -10,7 +10,13 @@ which register_map.py converts to SI at this edge (Table 11 gains, encoder offse
   until then the transactions only read.
 - Real time: polls at `rate_hz`; a sample is published only if the rig's step counter moved
   (`stale_polls` polls without a move: the input is stale, nothing is published and an all-stop
-  is requested) -- a stale sample is never sent as fresh. Stamp: the time of the read.
+  is requested) -- a stale sample is never sent as fresh. Stamp: the rig's step counter on the
+  period grid, anchored at the time of the first read after a connect -- the I/O module samples
+  on its own clock, so the stamps are its sampling instants, not the jitter of this thread's
+  reads (a skipped step shows as a gap); re-anchored (a new clock, as after a reset) if they
+  drift more than `MAX_DRIFT_NS` from the reads.
+- The samples go out at the period on /hyd/sample and, for the observers, in 20 ms batches on
+  /hyd/sample/batch.
 - Lockstep (against the virtual rig): publishes the sample stamped step x period, waits for the
   pump command answering it, writes it; the rig then steps and the same transaction reads the
   next sample. An unanswered sample is sent again after `lockstep_resend_s`.
@@ -40,16 +46,23 @@ from std_srvs.srv import Trigger
 
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.node_main import run_node
+from hyd_msgs_util.loop_params import REALTIME_CONFIG, REALTIME_DEFS
 from hyd_msgs_util.rig_errors import StartupError
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
-from hyd_msgs_util.sample import MeasuredSample
+from hyd_msgs_util.sample import OPTIONAL_CHANNELS, SAMPLE_CHANNELS, MeasuredSample
+from hyd_msgs_util.series_publisher import SeriesPublisher
 from hyd_msgs_util.valve_modes import ALL_STOP_MODE, default_mode_table
 
 from .modbus_params import io_param_defs
 from .register_map import INPUTS, RawInputs, RegisterMap
 
 NODE_NAME = "io_bridge"
-CONFIG_FILES = ("io_bridge.yaml",)
+CONFIG_FILES = ("io_bridge.yaml", REALTIME_CONFIG)
+MAX_DRIFT_NS = 50_000_000
+"""Real time: stamps from the rig's step counter that drift this far from the reads re-anchor
+(a new clock: the controller restarts its observers). Half the controller's 0.1 s stale limit;
+a rig process that stalls for less keeps its clock. (A real I/O module's crystal at 50 ppm
+drifts that far in about 17 minutes.)"""
 ZERO_ENCODER_SERVICE = "/hyd/io/zero_encoder"
 
 PARAM_DEFS = (
@@ -64,6 +77,7 @@ PARAM_DEFS = (
     ParamDef("calibration_file", "YAML file for the encoder offset ('' = not stored)", kind=str),
     ParamDef("reconnect.min_s", "first reconnect delay", "s", 0.01, 60.0),
     ParamDef("reconnect.max_s", "longest reconnect delay", "s", 0.01, 600.0),
+    *REALTIME_DEFS,
 )
 
 
@@ -115,18 +129,22 @@ class BridgeNode(Node):
         self.lockstep: bool = v["lockstep"]
         self.offset: float = v["encoder_offset"]
         self.pub_sample = self.create_publisher(JointState, contract.SAMPLE.name, contract.SAMPLE.qos)
+        names = [c for c in SAMPLE_CHANNELS if self.rmap.has_p_b or c not in OPTIONAL_CHANNELS]
+        self.sample_batch = SeriesPublisher(self, contract.SAMPLE_BATCH, names, self.period_ns)
+        self._anchor: Optional[tuple[int, int]] = None  # real time: (step, stamp [ns]) of the grid
         self.pub_stop = self.create_publisher(String, contract.ALL_STOP_REQUEST.name,
                                               contract.ALL_STOP_REQUEST.qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos)
         self.create_subscription(JointState, contract.PUMP_VOLTAGE.name, self._on_pump,
-                                 contract.PUMP_VOLTAGE.qos)
+                                 contract.PUMP_VOLTAGE.qos, raw=True)
         self.create_subscription(UInt8MultiArray, contract.VALVES.name, self._on_valves,
                                  contract.VALVES.qos)
         self.create_subscription(FluidPressure, contract.LOAD_PRESSURE.name, self._on_load,
                                  contract.LOAD_PRESSURE.qos)
         self.create_service(Trigger, ZERO_ENCODER_SERVICE, self._on_zero)
         self.create_timer(1.0, self._publish_diagnostics, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(0.05, self.sample_batch.poll, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         # what the actuators get: until the selector says otherwise, 0 V and mode 2 (fail closed)
         self._cv = threading.Condition()
         self._u = 0.0
@@ -154,9 +172,9 @@ class BridgeNode(Node):
             f"encoder offset {self.offset * 1e3:.3f} mm")
 
     # ------------------------------------------------------------------ actuator inputs
-    def _on_pump(self, msg: JointState) -> None:
+    def _on_pump(self, data: bytes) -> None:
         try:
-            stamp, u = messages.pump_voltage_from_msg(msg)
+            stamp, u = messages.pump_voltage_from_bytes(data)
         except messages.MessageError as exc:
             self._refuse(f"pump command refused: {exc}")
             return
@@ -256,6 +274,7 @@ class BridgeNode(Node):
         self._connected = False
         self._last_error = why
         self._last = None  # nothing old is ever sent as fresh after a reconnect
+        self._anchor = None  # a new connection starts a new sample clock
 
     def _publish_inputs(self, inp: RawInputs, stamp_ns: int) -> None:
         if not self.context.ok():
@@ -263,8 +282,22 @@ class BridgeNode(Node):
         s = MeasuredSample(stamp_ns=stamp_ns, x=inp.x_raw - self.offset, p_a=inp.p_a, p_b=inp.p_b,
                            p_l=inp.p_l, alpha=inp.alpha, end_left=inp.end_left,
                            end_right=inp.end_right, x_raw=inp.x_raw)
-        self.pub_sample.publish(messages.sample_to_msg(s))
+        self.pub_sample.publish(messages.sample_bytes(s))
+        self.sample_batch.add(s.stamp_ns, s.values())
         self._stats["samples"] += 1
+
+    def _stamp_of(self, step: int) -> int:
+        """Real time: the sampling instant of the rig's step `step` on the anchored grid [ns]."""
+        now = self.get_clock().now().nanoseconds
+        if self._anchor is not None:
+            stamp = self._anchor[1] + (step - self._anchor[0]) * self.period_ns
+            if step >= self._anchor[0] and abs(stamp - now) <= MAX_DRIFT_NS:
+                return stamp
+            self.get_logger().warning(
+                f"sample clock re-anchored: the rig's step {step} is "
+                f"{(stamp - now) * 1e-6:+.1f} ms from this PC's clock", throttle_duration_sec=1.0)
+        self._anchor = (step, now)
+        return now
 
     def _exchange(self, link: ModbusLink, outputs: Optional[list[int]]) -> RawInputs:
         t0 = time.perf_counter()
@@ -321,7 +354,7 @@ class BridgeNode(Node):
             if inp.step != step:
                 step, stale = inp.step, 0
                 self._last = inp
-                self._publish_inputs(inp, self.get_clock().now().nanoseconds)
+                self._publish_inputs(inp, self._stamp_of(inp.step))
             else:
                 stale += 1
                 self._stats["stale_polls"] += 1

@@ -23,7 +23,9 @@ from std_srvs.srv import SetBool, Trigger
 
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.node_main import run_node
+from hyd_msgs_util.loop_params import LOOP_CONFIG, RATE_DEF, REALTIME_CONFIG, REALTIME_DEFS
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
+from hyd_msgs_util.series_publisher import SeriesPublisher
 from hyd_msgs_util.units import PA_PER_BAR
 from hyd_msgs_util.valve_mode_params import valve_mode_param_defs
 from hyd_msgs_util.valve_modes import MODE_NUMBERS, pattern_to_str, table_from_parameters
@@ -31,7 +33,9 @@ from hyd_msgs_util.valve_modes import MODE_NUMBERS, pattern_to_str, table_from_p
 from .selector import Actuation, SafetyLimits, Selector
 
 NODE_NAME = "selector"
-CONFIG_FILES = ("valve_modes.yaml", "selector.yaml")
+WATCHDOG_TIMER_S = 0.01
+"""The watchdogs' timer period when no sample comes to judge them (a trip up to this late)."""
+CONFIG_FILES = ("valve_modes.yaml", LOOP_CONFIG, REALTIME_CONFIG, "selector.yaml")
 
 PARAM_DEFS = (
     ParamDef("safety.u_max", "pump valve range", "V", 0.1, 100.0, read_only=True),
@@ -49,6 +53,8 @@ PARAM_DEFS = (
     ParamDef("initial_mode", "mode at start-up", "", 1, 5, read_only=True, kind=int),
     ParamDef("return.start_position", "return to start stops here", "m", 0.0, 0.5),
     ParamDef("return.tolerance", "return to start tolerance", "m", 1e-6, 0.01),
+    RATE_DEF,   # the batches of the actuator commands follow the loop's period
+    *REALTIME_DEFS,
 )
 
 
@@ -66,6 +72,8 @@ class SelectorNode(Node):
         self.sel = Selector(table_from_parameters(v), limits, v["load_pressure"],
                             v["return.start_position"], v["return.tolerance"], mode=v["initial_mode"])
         self.pub_u = self.create_publisher(JointState, contract.PUMP_VOLTAGE.name, contract.PUMP_VOLTAGE.qos)
+        self.u_batch = SeriesPublisher(self, contract.PUMP_VOLTAGE_BATCH, [contract.PUMP_CHANNEL],
+                                       int(round(1e9 / v["rate_hz"])))
         self.pub_valves = self.create_publisher(UInt8MultiArray, contract.VALVES.name, contract.VALVES.qos)
         self.pub_load = self.create_publisher(FluidPressure, contract.LOAD_PRESSURE.name,
                                               contract.LOAD_PRESSURE.qos)
@@ -73,9 +81,11 @@ class SelectorNode(Node):
                                                contract.SAFETY_STATE.qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos)
-        self.create_subscription(JointState, contract.SAMPLE.name, self._on_sample, contract.SAMPLE.qos)
+        # the loop's 1 kHz topics raw (messages.sample_bytes: no message conversion)
+        self.create_subscription(JointState, contract.SAMPLE.name, self._on_sample,
+                                 contract.SAMPLE.qos, raw=True)
         self.create_subscription(JointState, contract.CONTROL_COMMAND.name, self._on_controller,
-                                 contract.CONTROL_COMMAND.qos)
+                                 contract.CONTROL_COMMAND.qos, raw=True)
         self.create_subscription(JointState, contract.MANUAL_COMMAND.name, self._on_manual,
                                  contract.MANUAL_COMMAND.qos)
         self.create_subscription(UInt8, contract.MODE_REQUEST.name, self._on_mode_request,
@@ -90,7 +100,10 @@ class SelectorNode(Node):
             self.create_service(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=n),
                                 lambda req, res, n=n: self._srv_mode(n, res))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.002, self._watchdog, clock=steady)  # fires even if sim time stops
+        # The watchdogs are judged at every sample (1 ms resolution while samples come, at no
+        # cost of a message event) and by this timer when they stop; it fires even if sim time
+        # stops. (A 500 Hz timer cost the loop's core a few per cent.)
+        self.create_timer(WATCHDOG_TIMER_S, self._watchdog, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self._sent_pattern = None
         self._sent_load = None
@@ -121,7 +134,8 @@ class SelectorNode(Node):
         if force or act.load_pressure != self._sent_load:
             self.pub_load.publish(messages.load_pressure_msg(act.load_pressure, act.stamp_ns))
             self._sent_load = act.load_pressure
-        self.pub_u.publish(messages.pump_voltage_msg(act.u, act.stamp_ns))
+        self.pub_u.publish(messages.pump_voltage_bytes(act.u, act.stamp_ns))
+        self.u_batch.add(act.stamp_ns, (act.u,))
         self._counts["commands"] += 1
         self._flush_events()
 
@@ -157,18 +171,20 @@ class SelectorNode(Node):
                                  self.sel.last.sample.stamp_ns if self.sel.last.sample else 0))
 
     # ------------------------------------------------------------------ inputs
-    def _on_sample(self, msg: JointState) -> None:
+    def _on_sample(self, data: bytes) -> None:
         try:
-            s = messages.sample_from_msg(msg)
+            s = messages.sample_from_bytes(data)
         except messages.MessageError as exc:
             self._counts["bad_inputs"] += 1
             self._stop(str(exc))  # "bad sample: <why>"
             return
-        self._emit(self.sel.on_sample(s, self._now(), time.monotonic()))
+        now, wall = self._now(), time.monotonic()
+        self._emit(self.sel.on_sample(s, now, wall))
+        self._emit(self.sel.tick(now, wall))
 
-    def _on_controller(self, msg: JointState) -> None:
+    def _on_controller(self, data: bytes) -> None:
         try:
-            stamp, u = messages.pump_voltage_from_msg(msg)
+            stamp, u = messages.pump_voltage_from_bytes(data)
         except messages.MessageError as exc:
             self._counts["bad_inputs"] += 1
             self._stop(f"bad controller command: {exc}")
@@ -199,6 +215,7 @@ class SelectorNode(Node):
         act = self.sel.tick(self._now(), time.monotonic())
         if act is not None:
             self._emit(act)
+        self.u_batch.poll()
 
     # ------------------------------------------------------------------ services
     def _srv_all_stop(self, request, response):

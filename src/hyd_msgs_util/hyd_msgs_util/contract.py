@@ -4,12 +4,24 @@ Every node takes its topic names, types and QoS from here; README.md's topic tab
 Values are SI (m, s, Pa, V); pressures are absolute. QoS follows REP 2003: sensor data best-effort
 keep-last, commands reliable, state that a late joiner must see (valve pattern, load setpoint,
 safety state) latched with transient_local.
+
+The per-period budget: rclpy spends of the order of 0.1 ms of a core on every message event (a
+publish, a delivery to one subscriber), so on a 2-core rig PC the number of messages per period
+decides real time. Only the loop travels at the sample rate (`Topic.loop`): the sample to the
+controller and the selector, the controller's command, the selector's actuator command. Everything
+else travels at 50 Hz or less, in batches of BATCH_INTERVAL_S as `trajectory_msgs/JointTrajectory`
+(a stamped header, then per row a point whose `time_from_start` is the row's stamp minus the
+header's): the reference, sent far ahead in chunks (the joint trajectory controller's convention);
+the ground truth; and what the recorder and evaluators need of the loop topics, in each loop
+topic's `/batch` sibling. The recorder records no loop topic unless asked to.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+
+from .sample import X
 
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -33,36 +45,58 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 """State a node that starts later must still see (the last value is kept for it)."""
 
 
+SERIES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=250,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+"""Batches at 50 Hz: reliable -- at this rate it costs the publisher nothing worth counting -- so
+that an observer that stalls for a moment still gets every row (5 s of them are kept for it)."""
+
+BATCH_INTERVAL_S = 0.02
+"""A batch holds this much of a 1 kHz signal (20 rows): 50 messages a second per batch topic."""
+
+
 @dataclass(frozen=True)
 class Topic:
-    """One topic of the contract (`type_name` is the ROS interface name, for docs and bags)."""
+    """One topic of the contract (`type_name` is the ROS interface name, for docs and bags).
+    `loop`: it travels at the sample rate, part of the control loop itself (the recorder leaves
+    it out unless named). `batch_of`: it carries the rows of that loop topic in batches."""
 
     name: str
     type_name: str
     qos: QoSProfile
     channels: str
     publisher: str
+    loop: bool = False
+    batch_of: str = ""
 
 
 SAMPLE = Topic("/hyd/sample", "sensor_msgs/msg/JointState", SENSOR_QOS,
                "name/position: x_c [m], p_A, p_B (optional), p_L [Pa abs], alpha [m], "
                "end_left, end_right [0/1], x_raw [m]; header.stamp = sampling instant",
-               "simulator or I/O bridge")
+               "simulator or I/O bridge", loop=True)
 PUMP_VOLTAGE = Topic("/hyd/actuator/pump_voltage", "sensor_msgs/msg/JointState", COMMAND_QOS,
                      "name/position: u_pump [V], +-10 V; header.stamp = stamp of the sample it answers",
-                     "the mode selector (without one: the controller, remapped)")
+                     "the mode selector (without one: the controller, remapped)", loop=True)
 CONTROL_COMMAND = Topic("/hyd/control/pump_voltage", "sensor_msgs/msg/JointState", COMMAND_QOS,
                         "name/position: u_pump [V]; header.stamp = stamp of the sample it answers",
-                        "automatic controller")
-REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.VOLATILE)
-"""The reference runs ahead of the samples; a controller that stalls for a moment must still find
-the points for the samples it has yet to answer, so its queue holds 0.2 s of them."""
+                        "automatic controller", loop=True)
 
-REFERENCE = Topic("/hyd/reference", "sensor_msgs/msg/JointState", REFERENCE_QOS,
-                  "name/position: x_d [m], v_d [m/s], a_d [m/s^2], j_d [m/s^3] (analytic); "
-                  "header.stamp = the sampling instant it applies to (sent lead_periods ahead)",
+
+def _batch(of: Topic, what: str, publisher: str) -> Topic:
+    return Topic(of.name + "/batch", "trajectory_msgs/msg/JointTrajectory", SERIES_QOS,
+                 f"{what}, {round(BATCH_INTERVAL_S * 1000)} ms per message: joint_names = the "
+                 f"channels of {of.name}, points[i].positions = their values, header.stamp + "
+                 f"points[i].time_from_start = the row's stamp", publisher, batch_of=of.name)
+
+
+SAMPLE_BATCH = _batch(SAMPLE, "the samples of /hyd/sample", "simulator or I/O bridge")
+PUMP_VOLTAGE_BATCH = _batch(PUMP_VOLTAGE, "the actuator commands sent", "the mode selector")
+CONTROL_COMMAND_BATCH = _batch(CONTROL_COMMAND, "the controller's commands", "automatic controller")
+REFERENCE = Topic("/hyd/reference", "trajectory_msgs/msg/JointTrajectory", SERIES_QOS,
+                  "chunks of the reference, 20 ms each, sent lead_periods (200 ms) ahead: "
+                  "joint_names = [x_c]; per point positions [x_d m], velocities [v_d m/s], "
+                  "accelerations [a_d m/s^2] (analytic), at the sampling instant header.stamp + "
+                  "time_from_start; each chunk continues where the last one ended",
                   "reference node")
 REFERENCE_STATUS = Topic("/hyd/reference/status", "std_msgs/msg/String", LATCHED_QOS,
                          "data: '<trajectory>:<idle|running|done|stopped>:<start stamp ns>'",
@@ -71,12 +105,14 @@ VALVES = Topic("/hyd/actuator/valves", "std_msgs/msg/UInt8MultiArray", LATCHED_Q
                "data: V0..V6 (0/1), V0 first (seed 000 Table 6)", "mode selector / set-up")
 LOAD_PRESSURE = Topic("/hyd/actuator/load_pressure", "sensor_msgs/msg/FluidPressure", LATCHED_QOS,
                       "fluid_pressure: load pressure setpoint p_L,set [Pa abs]", "mode selector / set-up")
-GROUND_TRUTH = Topic("/hyd/sim/ground_truth", "sensor_msgs/msg/JointState", SENSOR_QOS,
-                     "name/position: x [m], v [m/s], p_A, p_B, p_L [Pa abs], alpha [m], "
-                     "alpha_dot [m/s]; true, noise-free; same stamp as the sample",
+GROUND_TRUTH = Topic("/hyd/sim/ground_truth", "trajectory_msgs/msg/JointTrajectory", SERIES_QOS,
+                     "the true, noise-free state, 20 ms per message: joint_names = x [m], v [m/s], "
+                     "p_A, p_B, p_L [Pa abs], alpha [m], alpha_dot [m/s]; per row the values at the "
+                     "stamp of the sample of that instant (header.stamp + time_from_start)",
                      "simulator only")
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", SENSOR_QOS,
-              "clock: simulated time (lockstep mode)", "simulator (lockstep)")
+              "clock: simulated time (lockstep mode), every 20 ms of it and at a reset",
+              "simulator (lockstep)")
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", COMMAND_QOS,
                     "status[]: one entry per node, 1 Hz", "every node")
 
@@ -99,10 +135,13 @@ IDENTIFICATION_RESULT = Topic("/hyd/identification/result", "std_msgs/msg/String
                               "data: the sweep's result as YAML (the same as its result.yaml)",
                               "relay identification")
 
-TOPICS: tuple[Topic, ...] = (SAMPLE, PUMP_VOLTAGE, CONTROL_COMMAND, REFERENCE, REFERENCE_STATUS,
+TOPICS: tuple[Topic, ...] = (SAMPLE, SAMPLE_BATCH, PUMP_VOLTAGE, PUMP_VOLTAGE_BATCH,
+                             CONTROL_COMMAND, CONTROL_COMMAND_BATCH, REFERENCE, REFERENCE_STATUS,
                              VALVES, LOAD_PRESSURE, MANUAL_COMMAND, MODE_REQUEST, ALL_STOP_REQUEST,
                              SAFETY_STATE, GROUND_TRUTH, CLOCK, DIAGNOSTICS,
                              IDENTIFICATION_PROGRESS, IDENTIFICATION_RESULT)
+BATCH_OF: dict[str, Topic] = {t.batch_of: t for t in TOPICS if t.batch_of}
+"""Loop topic name -> the topic that carries its rows in batches."""
 
 SIM_RESET_SERVICE = "/hyd/sim/reset"
 """std_srvs/srv/Trigger: restore the simulator's initial state (time restarts at 0)."""
@@ -131,7 +170,11 @@ SELECTOR_RETURN_SERVICE = "/hyd/selector/return_to_start"
 """std_srvs/srv/Trigger: run the cylinder back with mode 3 and stop at the start position."""
 
 REFERENCE_CHANNELS = ("x_d", "v_d", "a_d", "j_d")
-"""Channels of a reference message, SI: m, m/s, m/s^2, m/s^3."""
+"""Channels of a reference point, SI: m, m/s, m/s^2, m/s^3 (what a pre-chunk bag's JointState
+reference carries; a chunk carries x_d, v_d, a_d as a joint's positions, velocities and
+accelerations: the law uses no jerk, eq. 50 differentiates numerically)."""
+REFERENCE_JOINT = X
+"""The joint a reference chunk names: the working piston, as the sample's position channel."""
 
 PUMP_CHANNEL = "u_pump"
 """Name of the single channel of a pump voltage command."""

@@ -22,12 +22,16 @@ from typing import Callable, Optional, Sequence
 import os
 import signal
 import threading
+import time
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.task import Future
 
 from .config_files import ConfigError
+from .realtime import raise_to_realtime
+from .loop_params import CPU_AFFINITY, LOCK_MEMORY, PRIORITY
 from .rig_errors import StartupError
 
 EXIT_OK = 0
@@ -80,11 +84,54 @@ def init_with_signal_stop(args=None) -> None:
     signal.signal(signal.SIGTERM, _request_stop)
 
 
-def spin_until_shutdown(executor: Executor, done=None) -> None:
-    """Spin until a stop is requested (signal), rclpy shuts down, or the Future `done` completes.
-    spin_once with a timeout returns to Python often enough to notice a signal within 0.1 s."""
-    while not STOP.is_set() and rclpy.ok() and (done is None or not done.done()):
-        executor.spin_once(timeout_sec=0.1)
+UP_AFTER_S = 0.5
+"""A loop node counts as up this long after its constructor returned: by then its first
+discovery traffic is through, and raising it to a real-time priority starves nobody's start-up."""
+
+
+def spin_until_shutdown(executor: Executor, done=None,
+                        when_up: Optional[Callable[[], None]] = None) -> None:
+    """Spin until a stop is requested (signal), rclpy shuts down, or the Future `done` completes;
+    `when_up` is called once, UP_AFTER_S after the spinning began. Each call spins for at most
+    0.1 s -- often enough to notice a signal -- and handles every event of that time inside the
+    executor (spin_once returned to Python after every event: ~2 % of a core more per 1 kHz
+    topic, measured here)."""
+    up_at = time.monotonic() + UP_AFTER_S if when_up is not None else None
+    until = done if done is not None else Future()
+    while not STOP.is_set() and rclpy.ok() and not until.done():
+        executor.spin_until_future_complete(until, timeout_sec=0.1)
+        if up_at is not None and time.monotonic() >= up_at:
+            up_at = None
+            when_up()
+
+
+def realtime_request(node: Node) -> Optional[tuple[int, bool, list[int]]]:
+    """(priority, lock memory, CPU affinity) a loop node asks for (its realtime.* parameters),
+    or None for a node that has none (an observer)."""
+    if not node.has_parameter(PRIORITY):
+        return None
+    return (int(node.get_parameter(PRIORITY).value), bool(node.get_parameter(LOCK_MEMORY).value),
+            [int(c) for c in node.get_parameter(CPU_AFFINITY).value])
+
+
+def raise_when_up(node: Node) -> Optional[Callable[[], None]]:
+    """The `when_up` callback that raises this process as the node's realtime.* parameters ask
+    (None for an observer); the outcome goes to the node's log once, a refusal as a warning, and
+    is kept in `node.realtime_state` for its diagnostics."""
+    request = realtime_request(node)
+    if request is None:
+        return None
+
+    def apply() -> None:
+        report = raise_to_realtime(*request)
+        node.realtime_state = report.text()
+        if report.refused:
+            node.get_logger().warning(
+                f"real-time scheduling refused by the OS, running on at normal priority: "
+                f"{report.text()}")
+        else:
+            node.get_logger().info(f"real time: {report.text()}")
+    return apply
 
 
 def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None,
@@ -100,7 +147,7 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None,
         executor.add_node(node)
         # a node that finishes by itself (`done` Future) ends the spin too
         done = getattr(node, "done", None)
-        spin_until_shutdown(executor, done)
+        spin_until_shutdown(executor, done, raise_when_up(node))
         if done is not None and done.done() and done.exception() is not None:
             raise done.exception()  # a node that failed in a thread of its own ends with it
     except (ConfigError, StartupError) as exc:

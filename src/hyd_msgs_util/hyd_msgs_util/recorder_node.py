@@ -2,18 +2,22 @@
 
     ros2 run hyd_msgs_util recorder [--ros-args -p storage:=sqlite3 -p topics:=/hyd/sample,/clock]
 
-- `topics` (default: every topic of the contract, contract.TOPICS) are subscribed *raw* -- the
-  serialized CDR bytes as they came, never deserialised -- with a deep queue and the contract's
-  reliability and durability (so latched states are recorded too); each message is written with
-  its receive time (system clock, as `ros2 bag record`) and the Jazzy type definition.
+- `topics` (default: every topic of the contract but the loop's own, contract.TOPICS) are
+  subscribed *raw* -- the serialized CDR bytes as they came, never deserialised -- with a deep
+  queue and the contract's reliability and durability (so latched states are recorded too); each
+  message is written with its receive time (system clock, as `ros2 bag record`) and the Jazzy
+  type definition. The loop topics (the sample, the controller's and the selector's pump
+  commands, 1 kHz each) are recorded from their 50 Hz batches (`<topic>/batch`, reliable): the
+  same rows, every one of them, at 1/20 of the messages a real-time graph pays for (contract:
+  the per-period budget). Name a loop topic in `topics` to record it as well.
 - `storage`: mcap (default, as Jazzy's `ros2 bag record`) or sqlite3; the bag is
   `output_dir/<prefix>_<YYYYmmdd-HHMMSS>`, split into `_1`, `_2`, … parts by `split.max_bytes` or
   `split.max_duration_s` (0 = no split); every closed part is a complete bag.
 - SIGINT / SIGTERM close the bag (metadata written). After a SIGKILL the open part has no
   metadata; `hyd_bag` says so and reads what it can (bag_reader.py).
-- /diagnostics (1 Hz): per topic received and written, and for the sample topic the stamps that
-  did not follow the period (samples lost upstream) or went back (a reset) -- drops are counted,
-  never hidden.
+- /diagnostics (1 Hz): per topic received and written, and for the samples (their batches, or
+  the sample topic if that alone is recorded) the stamps that did not follow the period (samples
+  lost upstream) or went back (a reset) -- drops are counted, never hidden.
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-from . import contract, diagnostics
+from . import contract, diagnostics, messages
 from .bag_writer import STORAGES, BagWriteError, SplitBagWriter, bag_name
 from .node_main import run_node
 from .rig_errors import StartupError
@@ -38,8 +42,8 @@ NODE_NAME = "recorder"
 QUEUE_DEPTH = 10000   # messages a subscription holds while the writer is busy: 10 s at 1 kHz
 
 PARAM_DEFS = (
-    ParamDef("topics", "comma-separated topics to record ('' = every topic of the contract)",
-             kind=str, read_only=True),
+    ParamDef("topics", "comma-separated topics to record ('' = every topic of the contract but "
+             "the 1 kHz loop topics, which their batches carry)", kind=str, read_only=True),
     ParamDef("storage", "storage plugin", kind=str, choices=STORAGES, read_only=True),
     ParamDef("output_dir", "bags are created in this directory", kind=str, read_only=True),
     ParamDef("prefix", "bag name prefix (a timestamp follows)", kind=str, read_only=True),
@@ -74,12 +78,16 @@ class RecorderNode(Node):
         self.params = ParameterBinder(self, PARAM_DEFS, ("recorder.yaml",))
         v = self.params.values
         known = {t.name: t for t in contract.TOPICS}
-        names = [n.strip() for n in v["topics"].split(",") if n.strip()] or list(known)
+        names = ([n.strip() for n in v["topics"].split(",") if n.strip()]
+                 or [t.name for t in contract.TOPICS if not t.loop])
         unknown = [n for n in names if n not in known]
         if unknown:
             raise StartupError(f"topics not in the contract: {', '.join(unknown)} "
                                f"(known: {', '.join(known)})")
         self.period_ns = int(round(v["sample_period_s"] * 1e9))
+        # the drop count reads the sample batches, or the sample topic if only that is recorded
+        self._stamp_topic = (contract.SAMPLE_BATCH.name if contract.SAMPLE_BATCH.name in names
+                             else contract.SAMPLE.name)
         name = bag_name(v["prefix"])
         try:
             self.writer = SplitBagWriter(Path(v["output_dir"]), name,
@@ -113,8 +121,19 @@ class RecorderNode(Node):
             self._error = f"writing {topic} failed: {exc!r}"
             self.get_logger().error(self._error)
             return
-        if topic == contract.SAMPLE.name:
-            self._check_stamp(header_stamp_ns(data))
+        if topic == self._stamp_topic:
+            if topic == contract.SAMPLE_BATCH.name:
+                self._check_batch(data)
+            else:
+                self._check_stamp(header_stamp_ns(data))
+
+    def _check_batch(self, data: bytes) -> None:
+        try:
+            _, rows = messages.series_from_bytes(bytes(data))
+        except messages.MessageError:  # a malformed batch: written as it came, not counted
+            return
+        for stamp, _ in rows:
+            self._check_stamp(stamp)
 
     def _check_stamp(self, stamp: Optional[int]) -> None:
         if stamp is None:

@@ -3,12 +3,16 @@
     ros2 run hyd_plant_sim simulator [--ros-args -p lockstep:=true]
 
 Subscribes to the actuator commands (pump voltage, valve pattern, load pressure setpoint) and
-publishes the measured sample (and, for evaluation, the true state) every period:
+publishes the measured sample every period -- the loop's topic -- and for the observers the same
+samples in batches (/hyd/sample/batch) and, for evaluation, the true state in batches
+(/hyd/sim/ground_truth), 20 ms per message (contract: the per-period budget):
 - real time: a wall-clock timer at `rate_hz` advances the plant with the latest valid commands;
 - lockstep: the plant advances exactly one period per pump command that answers the current
   sample (its stamp equals the sample's), and /clock carries the simulated time, so a closed loop
-  runs deterministically and as fast as the graph can go. If no answer comes within
-  `lockstep_resend_s`, the current sample is sent again (a best-effort sample may be lost).
+  runs deterministically and as fast as the graph can go. /clock is sent every 20 ms of
+  simulated time (and at a reset), not every period: the watchdogs that read it act on tens of
+  milliseconds. If no answer comes within `lockstep_resend_s`, the current sample is sent again
+  (a best-effort sample may be lost).
 Service /hyd/sim/reset (std_srvs/Trigger) restores the initial state. Diagnostics at 1 Hz.
 All parameters: config/plant_sim.yaml, rig_model.yaml, valve_modes.yaml.
 """
@@ -17,6 +21,7 @@ from __future__ import annotations
 import time
 from typing import Any, Mapping
 
+from rclpy.clock import Clock as SteadyClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
@@ -26,7 +31,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.node_main import run_node
+from hyd_msgs_util.loop_params import REALTIME_CONFIG, REALTIME_DEFS
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
+from hyd_msgs_util.series_publisher import SeriesPublisher
 from hyd_msgs_util.units import PA_PER_BAR
 from hyd_msgs_util.valve_mode_params import valve_mode_param_defs
 from hyd_msgs_util.valve_modes import (N_VALVES, ValveModeError, table_from_parameters,
@@ -42,7 +49,7 @@ NODE_NAME = "plant_sim"
 MAX_CATCH_UP = 1000
 """Real time: at most this many periods (1 s) are caught up in one late timer callback; a longer
 stall (the process was suspended) slips the stamps instead, and the gap shows."""
-CONFIG_FILES = ("rig_model.yaml", "valve_modes.yaml", "plant_sim.yaml")
+CONFIG_FILES = ("rig_model.yaml", "valve_modes.yaml", REALTIME_CONFIG, "plant_sim.yaml")
 
 SIM_PARAM_DEFS: tuple[ParamDef, ...] = (
     ParamDef("rate_hz", "sample and model step rate", "Hz", 10.0, 10000.0, read_only=True),
@@ -53,6 +60,7 @@ SIM_PARAM_DEFS: tuple[ParamDef, ...] = (
     ParamDef("substeps", "integrator steps per period", "", 1, 100, read_only=True, kind=int),
     ParamDef("publish_ground_truth", "also publish the true state on /hyd/sim/ground_truth",
              read_only=True, kind=bool),
+    *REALTIME_DEFS,
     ParamDef("initial.x", "initial piston position (at rest); applies at the next reset", "m", 0.0, 5.0),
     ParamDef("initial.p_l", "initial load pressure and setpoint; applies at the next reset",
              "Pa", 0.0, 315.0 * PA_PER_BAR),
@@ -121,16 +129,20 @@ class SimulatorNode(Node):
 
         self.pub_sample = (self.create_publisher(JointState, contract.SAMPLE.name, contract.SAMPLE.qos)
                            if dds_io else None)
-        self.pub_truth = (self.create_publisher(JointState, contract.GROUND_TRUTH.name,
-                                                contract.GROUND_TRUTH.qos)
-                          if v["publish_ground_truth"] else None)
+        self.sample_batch = (SeriesPublisher(self, contract.SAMPLE_BATCH,
+                                             self.sim.last_sample.channel_names(), self.period_ns)
+                             if dds_io else None)
+        self.truth_batch = (SeriesPublisher(self, contract.GROUND_TRUTH, STATE_NAMES, self.period_ns)
+                            if v["publish_ground_truth"] else None)
         self.pub_clock = (self.create_publisher(Clock, contract.CLOCK.name, contract.CLOCK.qos)
                           if self.lockstep_mode else None)
+        self._clock_sent: int | None = None  # stamp of the last /clock [ns]
+        self._clock_every_ns = int(round(contract.BATCH_INTERVAL_S * 1e9))
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos)
         if dds_io:
             self.create_subscription(JointState, contract.PUMP_VOLTAGE.name, self._on_pump,
-                                     contract.PUMP_VOLTAGE.qos)
+                                     contract.PUMP_VOLTAGE.qos, raw=True)
             self.create_subscription(UInt8MultiArray, contract.VALVES.name, self._on_valves,
                                      contract.VALVES.qos)
             self.create_subscription(FluidPressure, contract.LOAD_PRESSURE.name, self._on_load,
@@ -151,6 +163,9 @@ class SimulatorNode(Node):
         else:
             self.create_timer(1.0 / rate, self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
+        # batches whose rows wait (a loop that stopped) go out after 0.1 s; wall clock, so that
+        # it also fires while simulated time stands still
+        self.create_timer(0.05, self._poll_batches, clock=SteadyClock(clock_type=ClockType.STEADY_TIME))
         if self.lockstep_mode:
             self._publish(self.sim.last_sample)  # starts the loop; in real time the first tick sends it
         self.get_logger().info(
@@ -184,12 +199,12 @@ class SimulatorNode(Node):
             self.sim.sensors.config = sensor_config(v, self.prm.stroke)
 
     # ------------------------------------------------------------------ commands
-    def _on_pump(self, msg: JointState) -> None:
+    def _on_pump(self, data: bytes) -> None:
         try:
-            stamp_ns, u = messages.pump_voltage_from_msg(msg)
+            stamp_ns, u = messages.pump_voltage_from_bytes(data)
         except messages.MessageError as exc:
             self._refused(str(exc), "pump")
-            stamp_ns, u = messages.ns_from_time(msg.header.stamp), None
+            stamp_ns, u = messages.stamp_of_bytes(data), None
         if self.lockstep_mode:
             # an answer to the current sample advances time even if its value is refused
             before = self.sim.counters.refused["pump"]
@@ -264,15 +279,23 @@ class SimulatorNode(Node):
         """Send the sample (and its clock and true state) out; a subclass may add its own way."""
         if not self.context.ok():
             return  # shutting down (a signal): publishers are going away
-        stamp = messages.time_from_ns(sample.stamp_ns)
         if self.pub_clock is not None:
-            self.pub_clock.publish(Clock(clock=stamp))
+            last = self._clock_sent
+            if last is None or sample.stamp_ns < last or sample.stamp_ns - last >= self._clock_every_ns:
+                self.pub_clock.publish(Clock(clock=messages.time_from_ns(sample.stamp_ns)))
+                self._clock_sent = sample.stamp_ns
         if self.pub_sample is not None:
-            self.pub_sample.publish(messages.sample_to_msg(sample))
-        if self.pub_truth is not None:
-            self.pub_truth.publish(messages.ground_truth_msg(self.sim.truth(), sample.stamp_ns))
+            self.pub_sample.publish(messages.sample_bytes(sample))
+            self.sample_batch.add(sample.stamp_ns, sample.values())
+        if self.truth_batch is not None:
+            self.truth_batch.add(sample.stamp_ns, self.sim.truth())
         self._last_publish_wall = time.monotonic()
         self._diag_steps += 1
+
+    def _poll_batches(self) -> None:
+        for batch in (self.sample_batch, self.truth_batch):
+            if batch is not None:
+                batch.poll()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self.sim.reset(origin_ns=self._origin())

@@ -1,0 +1,200 @@
+"""Real-time scheduling for the processes that close the loop, where the OS allows it.
+
+The loop's processes (simulator or I/O bridge and virtual rig, selector, the controller or what
+runs in its place) answer every 1 ms sample; on a 2-core machine they share the CPU with the
+processes that only watch the loop (recorder, reference, evaluators, panels) and with whatever
+else runs there. At the normal (CFS) priority a busy neighbour delays them by milliseconds, and
+the 50 ms watchdogs trip. As ros2_control's controller manager does (`thread_priority`,
+`lock_memory`), a loop process therefore raises itself to SCHED_FIFO and locks its memory --
+but only once it is up: imports, parameter declaration and the first discovery are ordinary
+work, and at a real-time priority they would starve the processes still starting beside it.
+
+Every thread of the process is raised (the middleware's receive threads deliver the samples; a
+FIFO main thread behind a normal-priority receive thread would gain nothing), and threads
+started later inherit the policy. The loop's processes are also pinned to one CPU
+(`cpu_affinity`, as ros2_control's): the loop is a chain -- sample, command, actuator command --
+with nothing to run in parallel, and at a real-time priority the scheduler otherwise pushes its
+threads from core to core at every wake-up (measured here: ~1200 migrations a second per
+process, and the graph's CPU ~150 % instead of ~115 % with the three on one core). The other
+core stays for everything else. Python's cyclic garbage collector is frozen at the same moment
+(`gc.freeze`): what start-up allocated is never scanned again, so a collection stays short.
+
+Where the OS refuses (no CAP_SYS_NICE and an rtprio limit below the priority, or a memlock limit
+too small), the reason is returned for the node to say once, and the process runs on at the
+normal priority -- a slower loop, never a stopped one. A rig PC grants the rights with
+`/etc/security/limits.conf` (`@realtime - rtprio 98`, `@realtime - memlock unlimited`).
+No rclpy import.
+"""
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import os
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+MCL_CURRENT = 1
+MCL_FUTURE = 2
+MAX_PRIORITY = 99
+
+
+@dataclass(frozen=True)
+class RealtimeReport:
+    """What raising the process did: `done` lines (for the log) and `refused` (the OS said no)."""
+
+    done: tuple[str, ...]
+    refused: tuple[str, ...]
+
+    def text(self) -> str:
+        parts = list(self.done)
+        if self.refused:
+            parts += [f"REFUSED: {r}" for r in self.refused]
+        return "; ".join(parts) if parts else "normal scheduling (realtime.thread_priority 0)"
+
+
+def thread_ids(pid: int = 0) -> list[int]:
+    """Thread ids of process `pid` (0: this process)."""
+    path = f"/proc/{pid or os.getpid()}/task"
+    try:
+        return sorted(int(t) for t in os.listdir(path))
+    except OSError:
+        return []
+
+
+def scheduling_of(tid: int) -> tuple[int, int]:
+    """(policy, priority) of thread `tid`, e.g. (os.SCHED_FIFO, 50)."""
+    return os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority
+
+
+def _rtprio_limit() -> str:
+    try:
+        import resource
+        soft, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+        return "unlimited" if soft == resource.RLIM_INFINITY else str(soft)
+    except (ImportError, AttributeError, OSError, ValueError):
+        return "unknown"
+
+
+def set_fifo(priority: int, pid: int = 0) -> tuple[int, Optional[str]]:
+    """SCHED_FIFO at `priority` for every thread of process `pid` (0: this one).
+    (threads raised, None) or (threads raised before the refusal, the reason)."""
+    raised = 0
+    for tid in thread_ids(pid):
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            raised += 1
+        except ProcessLookupError:
+            continue  # the thread ended meanwhile
+        except PermissionError as exc:
+            return raised, (f"SCHED_FIFO priority {priority}: {exc.strerror} (no CAP_SYS_NICE, "
+                            f"rtprio limit {_rtprio_limit()}; a rig PC grants it in "
+                            f"/etc/security/limits.conf)")
+        except OSError as exc:
+            return raised, f"SCHED_FIFO priority {priority}: {exc.strerror}"
+    return raised, None
+
+
+def cpus_of(affinity: Sequence[int]) -> list[int]:
+    """The CPUs `affinity` names among those this process may use: non-negative entries are CPU
+    numbers, negative ones count from the last usable CPU (-1: the last). ValueError for a CPU
+    that is not there."""
+    usable = sorted(os.sched_getaffinity(0))
+    out = set()
+    for c in affinity:
+        if c < 0:
+            if -c > len(usable):
+                raise ValueError(f"CPU {c}: this machine has only {len(usable)} usable CPUs")
+            out.add(usable[c])
+        elif c in usable:
+            out.add(c)
+        else:
+            raise ValueError(f"CPU {c} is not among the usable CPUs {usable}")
+    return sorted(out)
+
+
+def set_affinity(cpus: Sequence[int], pid: int = 0) -> Optional[str]:
+    """Pin every thread of process `pid` (0: this one) to `cpus`; None or the reason it failed."""
+    for tid in thread_ids(pid):
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except ProcessLookupError:
+            continue
+        except OSError as exc:
+            return f"CPU affinity {list(cpus)}: {exc.strerror}"
+    return None
+
+
+def lock_memory() -> Optional[str]:
+    """mlockall(MCL_CURRENT | MCL_FUTURE): no page of this process is swapped out or faulted in
+    late. None if done, else the reason."""
+    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+        return None
+    err = ctypes.get_errno()
+    return (f"mlockall: {os.strerror(err)} (memlock limit "
+            f"{_memlock_limit()}; a rig PC grants it in /etc/security/limits.conf)")
+
+
+def _memlock_limit() -> str:
+    try:
+        import resource
+        soft, _ = resource.getrlimit(resource.RLIMIT_MEMLOCK)
+        return "unlimited" if soft == resource.RLIM_INFINITY else f"{soft} bytes"
+    except (ImportError, AttributeError, OSError, ValueError):
+        return "unknown"
+
+
+def locked_bytes(pid: int = 0) -> int:
+    """VmLck of process `pid` (0: this one) [bytes]."""
+    try:
+        with open(f"/proc/{pid or os.getpid()}/status") as f:
+            for line in f:
+                if line.startswith("VmLck:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+def raise_to_realtime(priority: int, lock: bool, affinity: Sequence[int] = ()) -> RealtimeReport:
+    """Pin this process (all its threads) to the CPUs of `affinity` (cpus_of; empty: leave it),
+    raise it to SCHED_FIFO `priority` (0: leave it) and lock its memory if `lock`; freeze the
+    garbage collector's start-up objects. Never raises for what the OS refuses: the report says
+    it."""
+    if not 0 <= priority <= MAX_PRIORITY:
+        raise ValueError(f"thread priority must be 0..{MAX_PRIORITY}, got {priority}")
+    done, refused = [], []
+    if affinity:
+        try:
+            cpus = cpus_of(affinity)
+            problem = set_affinity(cpus)
+        except ValueError as exc:
+            problem = f"CPU affinity {list(affinity)}: {exc}"
+        if problem:
+            refused.append(problem)
+        else:
+            done.append(f"on CPU {', '.join(map(str, cpus))}")
+    if priority:
+        raised, problem = set_fifo(priority)
+        if problem:
+            refused.append(problem)
+            if raised:
+                # a half-raised process would be the worst of both: put back what was raised
+                for tid in thread_ids():
+                    try:
+                        os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                    except OSError:
+                        pass
+        else:
+            done.append(f"SCHED_FIFO priority {priority} ({raised} threads)")
+    if lock:
+        problem = lock_memory()
+        if problem:
+            refused.append(problem)
+        else:
+            done.append(f"memory locked ({locked_bytes() >> 20} MiB)")
+    if priority or lock:
+        gc.collect()
+        gc.freeze()
+    return RealtimeReport(tuple(done), tuple(refused))
