@@ -40,9 +40,10 @@ def sample_arrays(data: BagData) -> SampleArrays:
             bad += 1
             continue
         rows.append((t, s.stamp_ns, s.x, s.p_a, math.nan if s.p_b is None else s.p_b, s.p_l))
-    a = np.array(rows, dtype=float) if rows else np.empty((0, 6))
-    return SampleArrays(a[:, 0].astype(np.int64), a[:, 1].astype(np.int64), a[:, 2], a[:, 3],
-                        a[:, 4], a[:, 5], bad)
+    # times as integers: ns since 1970 do not fit a float's 53 bits (a float keeps them to 256 ns)
+    times = np.array([r[:2] for r in rows], dtype=np.int64).reshape(-1, 2)
+    a = np.array([r[2:] for r in rows], dtype=float).reshape(-1, 4)
+    return SampleArrays(times[:, 0], times[:, 1], a[:, 0], a[:, 1], a[:, 2], a[:, 3], bad)
 
 
 # ------------------------------------------------------------------ summary
@@ -56,7 +57,7 @@ def summary(data: BagData, period_ns: int = PERIOD_NS) -> list[str]:
         out.append(f"  {topic:<34} {data.types.get(topic, '?'):<38} {n:>8} msgs {rate} over {span:8.2f} s")
     if data.messages.get(contract.SAMPLE.name):
         s = sample_arrays(data)
-        segs = segments_of_stamps(list(s.stamp))
+        segs = segments_of_stamps(list(s.stamp), period_ns)
         gaps = missing = repeats = 0
         for a, b in segs:
             d = np.diff(s.stamp[a:b])
@@ -139,12 +140,25 @@ class TrackingSegment:
         plt.close(fig)
 
 
-def _by_stamp(msgs, lo_recv: int, hi_recv: int, value) -> dict[int, float]:
-    """stamp -> value(msg) of the messages received in [lo_recv, hi_recv]."""
-    out = {}
+BATCH_GRACE_NS = 500_000_000
+"""Rows of a batch may arrive after the next stamp segment's first sample (their batch is sent at
+the restart, on another topic): so long after it they are still taken, for stamps of the
+segment not taken yet."""
+
+
+def _by_stamp(msgs, lo_recv: int, hi_recv: int, value, stamps: tuple[int, int]
+              ) -> dict[int, float]:
+    """stamp -> value(msg) of the messages received in [lo_recv, hi_recv] (a later one wins), and
+    of those received up to BATCH_GRACE_NS later whose stamp lies in `stamps` (first, last) and
+    has no value yet -- the tail of the segment's batches, not the next segment's rows."""
+    out: dict[int, float] = {}
     for t, m in msgs:
         if lo_recv <= t <= hi_recv:
             out[stamp_ns(m)] = value(m)
+        elif hi_recv < t <= hi_recv + BATCH_GRACE_NS:
+            st = stamp_ns(m)
+            if stamps[0] <= st <= stamps[1]:
+                out.setdefault(st, value(m))
     return out
 
 
@@ -168,7 +182,7 @@ def tracking_segments(data: BagData) -> list[TrackingSegment]:
             starts.append((name, start_ns, t))
         previous = m.data
     out = []
-    segs = segments_of_stamps(list(s.stamp))
+    segs = segments_of_stamps(list(s.stamp), PERIOD_NS)
     for name, start, t_status in starts:
         seg = next(((a, b) for a, b in segs if s.recv[a] <= t_status + 1_000_000_000
                     and s.recv[b - 1] >= t_status and s.stamp[a] <= start <= s.stamp[b - 1]), None)
@@ -181,7 +195,9 @@ def tracking_segments(data: BagData) -> list[TrackingSegment]:
         lo = int(s.recv[a]) - 50_000_000
         hi = nxt if nxt is not None else int(s.recv[b - 1]) + 1_000_000_000
         idx = np.arange(a, b)[s.stamp[a:b] >= start]
-        refs = _by_stamp(data.messages[contract.REFERENCE.name], lo, hi, lambda m: m.position[0])
+        bounds = (int(s.stamp[a]), int(s.stamp[b - 1]))
+        refs = _by_stamp(data.messages[contract.REFERENCE.name], lo, hi, lambda m: m.position[0],
+                         bounds)
         stamps = s.stamp[idx]
         keep = np.array([st in refs for st in stamps], bool)
         idx, stamps = idx[keep], stamps[keep]
@@ -189,13 +205,14 @@ def tracking_segments(data: BagData) -> list[TrackingSegment]:
             continue
         truth = None
         if data.messages.get(contract.GROUND_TRUTH.name):
-            tr = _by_stamp(data.messages[contract.GROUND_TRUTH.name], lo, hi, lambda m: m.position[0])
+            tr = _by_stamp(data.messages[contract.GROUND_TRUTH.name], lo, hi,
+                           lambda m: m.position[0], bounds)
             if tr:
                 # a true sample the recorder did not get (best effort under load) stays NaN and
                 # is counted -- never filled in
                 truth = np.array([tr.get(st, math.nan) for st in stamps])
         us = _by_stamp(data.messages.get(contract.PUMP_VOLTAGE.name, []), lo, hi,
-                       lambda m: m.position[0])
+                       lambda m: m.position[0], bounds)
         out.append(TrackingSegment(name, start, (stamps - start) * 1e-9,
                                    np.array([refs[st] for st in stamps]), s.x[idx], truth,
                                    np.array([us.get(st, math.nan) for st in stamps]), (lo, hi)))
@@ -251,7 +268,7 @@ def friction_fit(data: BagData, a1: Optional[float] = None, a2: Optional[float] 
     n_win = int(round(window / (PERIOD_NS * 1e-9)))
     need = max(1, int(round(min_duration / window)))
     vs, fs, counts = [], [], []
-    for a, b in segments_of_stamps(list(s.stamp)):
+    for a, b in segments_of_stamps(list(s.stamp), PERIOD_NS):
         t = (s.stamp[a:b] - s.stamp[a]) * 1e-9
         force = s.p_a[a:b] * a1 - s.p_b[a:b] * a2 - s.p_l[a:b] * a1
         wins = []

@@ -5,6 +5,7 @@
     ros2 run hyd_msgs_util hyd_bag friction BAG [--plot FILE]
     ros2 run hyd_msgs_util hyd_bag relay    BAG
     ros2 run hyd_msgs_util hyd_bag export   BAG --topic /hyd/sample [--channels x_c,p_A] --out FILE.csv
+(a loop topic is read from its recorded batches: one row per sample, as before the batches)
 
 Exit codes: 0 done, 2 the bag is missing, truncated or lacks a needed topic (the message says
 which), 1 anything else. SI units throughout; a bag's lost parts are printed first.
@@ -77,8 +78,9 @@ def cmd_export(opts) -> None:
     data = _read(opts.bag, [opts.topic])
     data.need(opts.topic)
     msgs = data.messages[opts.topic]
-    if data.types[opts.topic] != "sensor_msgs/msg/JointState":
-        raise BagError(f"export takes JointState topics; {opts.topic} is {data.types[opts.topic]}")
+    if not hasattr(msgs[0][1], "position"):  # JointState, or the rows of a batch (bag_reader)
+        raise BagError(f"export takes JointState topics and batches; {opts.topic} is "
+                       f"{data.types[opts.topic]}")
     names = list(msgs[0][1].name)
     cols = [c for c in opts.channels.split(",") if c] if opts.channels else names
     bad = [c for c in cols if c not in names]

@@ -1,12 +1,22 @@
 """Reading rosbag2 bags for the analysis: the recorder's (with its split parts) and a native
 `ros2 bag record`'s alike -- mcap or sqlite3, bag versions 8 and 9 -- through rosbags' AnyReader.
-No rclpy import.
+Topic names from the contract; no ROS node needed.
 
 A bag path is a bag directory; the recorder's later parts `<name>_1`, `<name>_2`, … next to it
 are read with it. A part that was never closed (its recorder was killed: `<part>.recording` is
 still there, or metadata.yaml is missing) is reported in `BagData.lost` with what is lost; an
 mcap part is recovered up to its last complete chunk (rosbags writes 1 MiB chunks as they fill),
 so the analysis reads up to the kill but for the last ~second or so, and says from when.
+
+Batches are read as the rows they carry (`BatchRow`, shaped as the JointState a row was): since
+the per-period budget (contract), the loop topics are recorded from their `/batch` siblings and
+the reference and ground truth travel as JointTrajectory. `read` gives the rows of
+`/hyd/sample/batch` as `/hyd/sample`, of `/hyd/actuator/pump_voltage/batch` as
+`/hyd/actuator/pump_voltage`, likewise the controller's commands; a JointTrajectory
+`/hyd/reference` as one row per point (x_d, v_d, a_d), `/hyd/sim/ground_truth` as one row per
+point -- each with the receive time of its batch. A bag recorded before (JointState on all of
+these, one per sample) reads as it always did; where a bag has both a loop topic and its batches,
+the batches' rows are taken (every row, reliable) and the loop topic's own messages are not.
 """
 from __future__ import annotations
 
@@ -17,6 +27,9 @@ from pathlib import Path
 from typing import Callable, Iterable, Iterator, Optional, Sequence
 
 from .bag_writer import OPEN_MARKER, typestore
+from .contract import BATCH_OF, GROUND_TRUTH, REFERENCE, REFERENCE_CHANNELS
+
+TRAJECTORY_TYPE = "trajectory_msgs/msg/JointTrajectory"
 
 
 class BagError(ValueError):
@@ -72,6 +85,8 @@ def read(path: Path, topics: Optional[Iterable[str]] = None,
     from rosbags.rosbag2 import ReaderError
 
     wanted = None if topics is None else set(topics)
+    if wanted is not None:  # a loop topic wanted: its batches carry it
+        wanted |= {BATCH_OF[t].name for t in wanted if t in BATCH_OF}
     data = BagData()
     complete, broken = [], []
     for part in bag_parts(path):
@@ -121,7 +136,64 @@ def read(path: Path, topics: Optional[Iterable[str]] = None,
         data.parts.append(part)
     for msgs in data.messages.values():
         msgs.sort(key=lambda m: m[0])
+    _rows_of_batches(data)
     return data
+
+
+@dataclass(frozen=True)
+class _Stamp:
+    sec: int
+    nanosec: int
+
+
+@dataclass(frozen=True)
+class _Header:
+    stamp: _Stamp
+
+
+@dataclass(frozen=True)
+class BatchRow:
+    """One row of a batch, shaped as the JointState it stands for (header.stamp, name, position)."""
+
+    header: _Header
+    name: tuple
+    position: tuple
+
+
+def _row(stamp_ns: int, names, values) -> BatchRow:
+    return BatchRow(_Header(_Stamp(*divmod(int(stamp_ns), 1_000_000_000))), tuple(names),
+                    tuple(float(v) for v in values))
+
+
+def _points(msg):
+    """(absolute stamp [ns], point) of a JointTrajectory as rosbags decodes it."""
+    t0 = stamp_ns(msg)
+    for p in msg.points:
+        yield t0 + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec, p
+
+
+def _rows_of_batches(data: BagData) -> None:
+    """Batches -> rows under the per-sample topic names (see module docstring)."""
+    for loop_topic, batch in BATCH_OF.items():
+        msgs = data.messages.get(batch.name)
+        if not msgs:
+            continue
+        data.messages[loop_topic] = [(t, _row(st, m.joint_names, p.positions))
+                                     for t, m in msgs for st, p in _points(m)]
+        data.types[loop_topic] = f"sensor_msgs/msg/JointState (rows of {batch.name})"
+    for topic in (GROUND_TRUTH.name, REFERENCE.name):
+        if data.types.get(topic) != TRAJECTORY_TYPE:
+            continue
+        if topic == REFERENCE.name:
+            rows = [(t, _row(st, REFERENCE_CHANNELS[:3], (p.positions[0], p.velocities[0],
+                                                            p.accelerations[0])))
+                    for t, m in data.messages[topic] for st, p in _points(m)
+                    if len(p.positions) and len(p.velocities) and len(p.accelerations)]
+        else:
+            rows = [(t, _row(st, m.joint_names, p.positions))
+                    for t, m in data.messages[topic] for st, p in _points(m)]
+        data.messages[topic] = rows
+        data.types[topic] = f"{TRAJECTORY_TYPE} (as rows)"
 
 
 def recover_mcap(path: Path) -> Iterator[tuple[str, str, int, bytes]]:
@@ -185,11 +257,14 @@ def stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-def segments_of_stamps(stamps: Sequence[int]) -> list[tuple[int, int]]:
-    """Index ranges [a, b) of runs of non-decreasing stamps (a reset sends the stamp back)."""
+def segments_of_stamps(stamps: Sequence[int], period_ns: Optional[int] = None
+                       ) -> list[tuple[int, int]]:
+    """Index ranges [a, b) of runs of one sample clock: a reset sends the stamps back (lockstep)
+    or -- given the period -- restarts them off the period grid (real time)."""
     out, a = [], 0
     for i in range(1, len(stamps)):
-        if stamps[i] < stamps[i - 1]:
+        d = int(stamps[i]) - int(stamps[i - 1])
+        if d < 0 or (period_ns and d % period_ns):
             out.append((a, i))
             a = i
     if stamps:
