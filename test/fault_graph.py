@@ -6,8 +6,7 @@ import signal
 
 from conftest import node_echo
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from hyd_backstepping.experiment import RigSession
 from hyd_backstepping.main_job import LOAD_PRESSURE, start_node
@@ -28,14 +27,19 @@ class Graph:
         for spec in specs:
             start_node(self.group, spec)
         self.session = RigSession(session_name)
-        deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.pump: list[tuple[int, float]] = []      # (stamp [ns], u [V]) on the actuator topic
         self.diag: dict[str, dict] = {}              # newest /diagnostics values per node
         n = self.session.node
-        n.create_subscription(JointState, contract.PUMP_VOLTAGE.name, lambda m: self.pump.append(
-            (messages.ns_from_time(m.header.stamp), m.position[0])), deep)
+        # the actuator commands from their 50 Hz batches (every one, reliable), not the 1 kHz
+        # loop topic: watching must not load the loop
+        n.create_subscription(JointTrajectory, contract.PUMP_VOLTAGE_BATCH.name, self._on_pump,
+                              contract.PUMP_VOLTAGE_BATCH.qos, raw=True)
         n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, self._on_diag,
                               contract.DIAGNOSTICS.qos)
+
+    def _on_pump(self, data):
+        _, rows = messages.series_from_bytes(data, [contract.PUMP_CHANNEL])
+        self.pump += [(stamp, u) for stamp, (u,) in rows]
 
     def _on_diag(self, msg):
         for st in msg.status:

@@ -160,3 +160,31 @@ def test_reference_buffer_after_a_clock_restart_keeps_only_points_of_the_new_clo
         refs.add(j * ms, hold_old)
     refs.restart_clock(0, 1000 * ms, refs.seq)
     assert refs.newest() is None
+
+
+def test_reference_buffer_ignores_the_old_streams_late_points_after_a_restart():
+    """Real time, as seen: the reference node sends 0.2 s ahead, so points it made for the old
+    clock can still arrive after the controller saw the restarted clock -- taken (or
+    extrapolated) they were the old run's hold for the new run's samples (10 V, 0.6 mm). They
+    are ignored until the new stream begins; a new stream drops every older point."""
+    from hyd_backstepping.tracking import ReferenceBuffer
+    ms = 1_000_000
+    old, new = (0.245, 0.0, 0.0, 0.0), (0.248, 0.0, 0.0, 0.0)
+    refs = ReferenceBuffer(ms)
+    for j in range(0, 300):                       # old clock, 0.2 s ahead of its last sample
+        refs.add(j * ms, old)
+    at_last_sample = refs.seq
+    s0 = 100 * ms + 250_000                       # the restarted clock: a new phase, real time
+    refs.restart_clock(s0, 1000 * ms, at_last_sample)
+    assert refs.newest() is None and refs.awaiting_stream
+    for j in range(300, 320):                     # the old stream's last chunk, arriving late
+        refs.add(j * ms, old)
+    assert refs.newest() is None and refs.ignored == 20
+    for j in range(0, 201):                       # the new stream (it starts before the old end)
+        refs.add(s0 + j * ms, new)
+    assert not refs.awaiting_stream
+    assert refs.exact(s0) == new and refs.exact(s0 + 200 * ms) == new
+    assert refs.exact(310 * ms) is None           # nothing of the old stream is left
+    # a new stream while nothing restarted (the reference node saw a restart first) drops the rest
+    refs.add(s0 + 50 * ms + 1, new)
+    assert refs.newest() == s0 + 50 * ms + 1 and refs.exact(s0) is None

@@ -78,8 +78,8 @@ def test_round_trip_of_a_closed_loop_run_and_its_tracking_analysis(ros, tmp_path
         start_graph(group, lockstep=True)
         session = RigSession("bag_session")
         session.wait_for_graph()
-        session.wait_for_recorder([contract.SAMPLE.name, contract.REFERENCE.name,
-                                   contract.PUMP_VOLTAGE.name, contract.GROUND_TRUTH.name])
+        session.wait_for_recorder([contract.SAMPLE_BATCH.name, contract.REFERENCE.name,
+                                   contract.PUMP_VOLTAGE_BATCH.name, contract.GROUND_TRUTH.name])
         session.prepare_rig(LOAD_PRESSURE)
         # one trajectory twice (the analysis must keep the runs apart): 8 s of rig time in 2.5 s
         # parts (the whole test set: test_control_dds; this checks the recording)
@@ -136,7 +136,7 @@ def test_round_trip_of_a_closed_loop_run_and_its_tracking_analysis(ros, tmp_path
 def test_friction_fit_recovers_the_model_dv_and_fc(ros, tmp_path):
     group = ProcessGroup(env=dict(os.environ), echo=node_echo())
     try:
-        rec = start_recorder(group, tmp_path, topics=contract.SAMPLE.name,
+        rec = start_recorder(group, tmp_path, topics=contract.SAMPLE_BATCH.name,
                              **{"split.max_duration_s": 0.0})
         sim = group.start("hyd_plant_sim", "simulator", param_args({"lockstep": True}))
         assert sim.wait_for_output("simulated rig up", 20.0)
@@ -144,7 +144,7 @@ def test_friction_fit_recovers_the_model_dv_and_fc(ros, tmp_path):
         # has it, the drive may start -- nothing of the run is published before the recorder matched
         waiter = RigSession("friction_session")
         try:
-            waiter.wait_for_recorder([contract.SAMPLE.name])
+            waiter.wait_for_recorder([contract.SAMPLE_BATCH.name])
         finally:
             waiter.close()
         drive = group.start("hyd_plant_sim", "scripted_input", param_args({
@@ -164,17 +164,17 @@ def test_friction_fit_recovers_the_model_dv_and_fc(ros, tmp_path):
 def test_a_killed_recorder_leaves_closed_parts_and_says_what_is_lost(ros, tmp_path):
     group = ProcessGroup(env=dict(os.environ), echo=node_echo())
     try:
-        topics = f"{contract.SAMPLE.name},{contract.CLOCK.name},{contract.GROUND_TRUTH.name}"
+        topics = f"{contract.SAMPLE_BATCH.name},{contract.CLOCK.name},{contract.GROUND_TRUTH.name}"
         rec = start_recorder(group, tmp_path / "split", topics=topics,
                              **{"split.max_duration_s": 2.0})
         whole = start_recorder(group, tmp_path / "whole", topics=topics,
                                **{"split.max_duration_s": 0.0})
         sim = group.start("hyd_plant_sim", "simulator", param_args({"lockstep": False}))
         assert sim.wait_for_output("simulated rig up", 20.0)
-        # until both have written >= 7 s of samples (by their own count): a fixed sleep left
-        # too little in the unsplit part for a complete chunk on a loaded CI machine
-        written = recorder_counts(contract.SAMPLE.name)
-        written.wait(lambda c: len(c) == 2 and min(c.values()) >= 7000, 60.0)
+        # until both have written >= 7 s of samples (by their own count, 20 per batch): a fixed
+        # sleep left too little in the unsplit part for a complete chunk on a loaded CI machine
+        written = recorder_counts(contract.SAMPLE_BATCH.name)
+        written.wait(lambda c: len(c) == 2 and min(c.values()) >= 350, 60.0)
         for r in (rec, whole):
             r.send(signal.SIGKILL)
             r.wait(5.0)
@@ -201,7 +201,8 @@ def test_a_killed_recorder_leaves_closed_parts_and_says_what_is_lost(ros, tmp_pa
 def test_a_full_disk_stops_the_recording_says_why_and_leaves_what_was_written(ros, tmp_path):
     """A size quota (RLIMIT_FSIZE: writes beyond it fail with EFBIG, as on a full disk): the
     recorder stops writing, reports the error on /diagnostics, exits 1 naming it; the bag is
-    readable up to the fault and the reader says what is lost."""
+    readable up to the fault and the reader says what is lost. (It records the 1 kHz sample
+    topic itself, named in `topics`, as one may to look into the loop.)"""
     import resource
     quota = 1_500_000  # bytes: one complete 1 MiB chunk fits, the second does not
     out = tmp_path / "quota"
@@ -254,7 +255,7 @@ def test_relay_identification_offline_from_the_bag_gives_the_online_result(ros, 
     from hyd_msgs_util.bag_analysis import relay_offline
     group = ProcessGroup(env=dict(os.environ), echo=node_echo())
     session = None
-    topics = ",".join(t.name for t in (contract.SAMPLE, contract.CONTROL_COMMAND,
+    topics = ",".join(t.name for t in (contract.SAMPLE_BATCH, contract.CONTROL_COMMAND_BATCH,
                                         contract.IDENTIFICATION_PROGRESS,
                                         contract.IDENTIFICATION_RESULT))
     try:
@@ -264,7 +265,7 @@ def test_relay_identification_offline_from_the_bag_gives_the_online_result(ros, 
                                        "positions": [0.25, 0.27]})
         session = RigSession("bag_relay_session")
         session.wait_for_nodes(["plant_sim", "selector", "relay_identification"])
-        session.wait_for_recorder([contract.SAMPLE.name, contract.CONTROL_COMMAND.name,
+        session.wait_for_recorder([contract.SAMPLE_BATCH.name, contract.CONTROL_COMMAND_BATCH.name,
                                    contract.IDENTIFICATION_PROGRESS.name])
         session.prepare_rig(LOAD_PRESSURE)
         online = session.run_identification(progress=lambda text: None)
@@ -312,3 +313,48 @@ def test_reads_bags_of_both_versions_and_storages(tmp_path, storage, version):
     assert len(s.stamp) == 1500 and np.all(np.diff(s.stamp) == 1_000_000)
     assert s.x[-1] == pytest.approx(0.25 + 1499e-6)
     assert any("1500 in 1 stamp segment" in line and "0 gaps" in line for line in summary(data))
+
+
+def test_bags_of_the_per_sample_contract_still_read(tmp_path):
+    """A bag recorded before the batches (every topic a JointState per sample: the sample, the
+    reference x_d..j_d, the ground truth, the actuator command): summary and tracking read it as
+    they did. The true position here is the reference plus a known 7 um."""
+    from rosbags.rosbag2 import Writer
+    from hyd_msgs_util.bag_analysis import summary
+    from hyd_msgs_util.bag_writer import typestore
+    ts = typestore()
+    js, hdr, tm, st = (ts.types[n] for n in ("sensor_msgs/msg/JointState", "std_msgs/msg/Header",
+                                              "builtin_interfaces/msg/Time", "std_msgs/msg/String"))
+    path = tmp_path / "old"
+    start, n = 5_000_000_000, 2000
+
+    def joint(k, names, values):
+        return ts.serialize_cdr(js(header=hdr(stamp=tm(sec=(start + k * 1_000_000) // 10**9,
+                                                    nanosec=(start + k * 1_000_000) % 10**9),
+                                              frame_id=""),
+                                   name=names, position=np.array(values), velocity=np.empty(0),
+                                   effort=np.empty(0)), js.__msgtype__)
+    with Writer(path, version=8) as w:
+        c = {t: w.add_connection(t, "sensor_msgs/msg/JointState", typestore=ts)
+             for t in (contract.SAMPLE.name, contract.REFERENCE.name, contract.GROUND_TRUTH.name,
+                       contract.PUMP_VOLTAGE.name)}
+        status = w.add_connection(contract.REFERENCE_STATUS.name, "std_msgs/msg/String", typestore=ts)
+        w.write(status, 1, ts.serialize_cdr(st(data=f"poly-10mm-2s:running:{start}"), st.__msgtype__))
+        for k in range(n):
+            t = 10 + k * 1_000_000
+            x_d = 0.245 + 1e-6 * k
+            w.write(c[contract.REFERENCE.name], t, joint(k, ["x_d", "v_d", "a_d", "j_d"], [x_d, 1e-3, 0, 0]))
+            w.write(c[contract.SAMPLE.name], t + 1, joint(k, ["x_c", "p_A", "p_B", "p_L", "alpha",
+                                                            "end_left", "end_right", "x_raw"],
+                                                        [x_d + 20e-6, 5e6, 2e5, 5e6, 0, 0, 0, 0.37]))
+            w.write(c[contract.GROUND_TRUTH.name], t + 2,
+                    joint(k, ["x", "v", "p_A", "p_B", "p_L", "alpha", "alpha_dot"],
+                          [x_d + 7e-6, 1e-3, 5e6, 2e5, 5e6, 0, 0]))
+            w.write(c[contract.PUMP_VOLTAGE.name], t + 3, joint(k, ["u_pump"], [2.5]))
+    data = read(path)
+    assert any(f"{n} in 1 stamp segment" in line and "0 gaps" in line for line in summary(data))
+    (seg,) = tracking_segments(data)
+    assert seg.name == "poly-10mm-2s" and len(seg.t) == n and seg.truth_missing == 0
+    assert seg.max_true_error == pytest.approx(7e-6, abs=1e-12)
+    assert seg.max_error == pytest.approx(20e-6, abs=1e-12)
+    assert np.all(seg.u == 2.5)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.sample import MeasuredSample
@@ -35,7 +36,7 @@ def test_stale_missing_sample_and_reference_give_zero_volts_and_a_fault(controll
     cmds = probe.collect(contract.CONTROL_COMMAND, JointState)
     diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
     pub_s = probe.publisher(contract.SAMPLE, JointState)
-    pub_r = probe.publisher(contract.REFERENCE, JointState)
+    pub_r = probe.publisher(contract.REFERENCE, JointTrajectory)
     clock = probe.node.get_clock()
     last = [0]
 
@@ -44,7 +45,7 @@ def test_stale_missing_sample_and_reference_give_zero_volts_and_a_fault(controll
                     last[0] + 1_000_000)
         last[0] = stamp
         if with_reference:
-            pub_r.publish(messages.reference_msg((0.25, 0.0, 0.0, 0.0), stamp))
+            pub_r.publish(messages.reference_chunk_bytes([(stamp, (0.25, 0.0, 0.0, 0.0))]))
         pub_s.publish(fresh_sample(stamp))
         probe.spin_for(0.001)
 

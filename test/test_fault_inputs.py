@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import String, UInt8, UInt8MultiArray
 from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.launcher import param_args
@@ -46,6 +47,36 @@ def variants(msg: JointState, out_of_range: dict[str, list[float]]):
            ("renamed", copy(names=["bogus"] + list(msg.name)[1:]))]
     out += [(label, copy(pos=values)) for label, values in out_of_range.items()]
     return out
+
+
+NOT_CDR = b"\x00\x01\x00\x00not a serialized message"
+"""Bytes that are no message at all (the loop's nodes read their 1 kHz topics raw)."""
+
+
+def chunk(points, joint=contract.REFERENCE_JOINT) -> JointTrajectory:
+    """A reference chunk as a message, so that a test can make it wrong: points (stamp, pos, vel,
+    acc), any of them None to leave that field empty."""
+    t0 = points[0][0]
+    msg = JointTrajectory(joint_names=[joint])
+    msg.header.stamp = messages.time_from_ns(t0)
+    for stamp, x, v, a in points:
+        p = JointTrajectoryPoint(positions=[] if x is None else [x],
+                                 velocities=[] if v is None else [v],
+                                 accelerations=[] if a is None else [a])
+        p.time_from_start.sec, p.time_from_start.nanosec = divmod(stamp - t0, 1_000_000_000)
+        msg.points.append(p)
+    return msg
+
+
+def bad_chunks(stamp):
+    """(label, message or bytes): what a controller must ignore on the reference topic."""
+    ms = 1_000_000
+    return [("NaN position", chunk([(stamp, math.nan, 0.0, 0.0)])),
+            ("inf velocity", chunk([(stamp, 0.25, math.inf, 0.0)])),
+            ("no acceleration", chunk([(stamp, 0.25, 0.0, None)])),
+            ("other joint", chunk([(stamp, 0.25, 0.0, 0.0)], joint="bogus")),
+            ("stamps back", chunk([(stamp + ms, 0.25, 0.0, 0.0), (stamp, 0.25, 0.0, 0.0)])),
+            ("not CDR", NOT_CDR)]
 
 
 def finite_in_range(msgs, limit=10.0):
@@ -94,6 +125,8 @@ def test_selector_stops_or_refuses_on_every_bad_input_and_never_passes_one_on(pr
         cases.append((contract.CONTROL_COMMAND.name, f"controller {label}", m, "stop"))
     for label, m in variants(messages.pump_voltage_msg(0.0, stamp), {}):
         cases.append((contract.MANUAL_COMMAND.name, f"manual {label}", m, "stop"))
+    for topic in (contract.SAMPLE, contract.CONTROL_COMMAND):   # the raw 1 kHz inputs
+        cases.append((topic.name, f"{topic.name} not CDR", NOT_CDR, "stop"))
     cases.append((contract.MANUAL_COMMAND.name, "manual 50 V", messages.pump_voltage_msg(50.0, 0),
                   "refused"))
     cases.append((contract.MODE_REQUEST.name, "mode 9", UInt8(data=9), "refused"))
@@ -136,7 +169,7 @@ def test_controller_ignores_bad_samples_and_references_and_sends_only_finite_com
     cmds = probe.collect(contract.CONTROL_COMMAND, JointState)
     diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
     pub_s = probe.publisher(contract.SAMPLE, JointState)
-    pub_r = probe.publisher(contract.REFERENCE, JointState)
+    pub_r = probe.publisher(contract.REFERENCE, JointTrajectory)
     pub_st = probe.publisher(contract.REFERENCE_STATUS, String)
     clock = probe.node.get_clock()
     last = [0]
@@ -145,17 +178,18 @@ def test_controller_ignores_bad_samples_and_references_and_sends_only_finite_com
         for _ in range(n):
             stamp = max((clock.now().nanoseconds // 1_000_000) * 1_000_000, last[0] + 1_000_000)
             last[0] = stamp
-            pub_r.publish(messages.reference_msg((0.25, 0.0, 0.0, 0.0), stamp))
+            pub_r.publish(messages.reference_chunk_bytes([(stamp, (0.25, 0.0, 0.0, 0.0))]))
             pub_s.publish(good_sample(stamp))
             probe.spin_for(0.001)
+
     def answering():
         feed(20)   # until it answers: the first pairs may go out before discovery matched
         return len(cmds) > 100
     probe.spin_until(answering, 30.0, "the controller answering")
     bad = [("sample", m) for _, m in variants(good_sample(last[0] + 1_000_000),
                                               {"x 42 m": [42.0, 52.2e5, 1.98e5, 50e5, 0, 0, 0, 42.1]})]
-    bad += [("reference", m) for _, m in variants(
-        messages.reference_msg((0.25, 0.0, 0.0, 0.0), last[0] + 1_000_000), {})]
+    bad += [("sample", NOT_CDR)]
+    bad += [("reference", m) for _, m in bad_chunks(last[0] + 1_000_000)]
     for kind, m in bad:
         (pub_s if kind == "sample" else pub_r).publish(m)
         probe.spin_for(0.02)  # the controller reads only the newest sample: let it take this one
@@ -182,7 +216,7 @@ def test_controller_ignores_bad_samples_and_references_and_sends_only_finite_com
     n_ref = sum(1 for kind, _ in bad if kind == "reference")
     assert n_ref < int(report().get("bad_inputs", 0)) <= len(bad), report()
     assert finite_in_range(cmds) == []
-    assert "ignoring sample" in proc.output() and "ignoring reference" in proc.output()
+    assert "ignoring sample" in proc.output() and "ignoring reference chunk" in proc.output()
     assert proc.running()
 
 
@@ -192,30 +226,44 @@ def test_reference_and_identification_ignore_bad_samples(processes, probe):
     ident = processes.start("hyd_backstepping", "identification")
     assert ref.wait_for_output("reference up", 20.0), ref.output()
     assert ident.wait_for_output("up", 20.0), ident.output()
-    refs = probe.collect(contract.REFERENCE, JointState)
+    refs = probe.collect(contract.REFERENCE, JointTrajectory)
     cmds = probe.collect(contract.CONTROL_COMMAND, JointState)
-    pub_s = probe.publisher(contract.SAMPLE, JointState)
+    pub_s = probe.publisher(contract.SAMPLE, JointState)              # the identification's
+    pub_b = probe.publisher(contract.SAMPLE_BATCH, JointTrajectory)   # the reference node's
     pub_safety = probe.publisher(contract.SAFETY_STATE, DiagnosticStatus)
     stamp, k = 1_000_000_000, [0]
+
+    def as_batch(m: JointState):
+        return messages.series_bytes(m.name, [(messages.ns_from_time(m.header.stamp), m.position)])
 
     def feed_until_referenced():
         # samples until references come back (the first ones may precede discovery)
         for _ in range(10):
-            pub_s.publish(good_sample(stamp + k[0] * 1_000_000))
+            m = good_sample(stamp + k[0] * 1_000_000)
+            pub_s.publish(m)
+            pub_b.publish(as_batch(m))
             k[0] += 1
             probe.spin_for(0.001)
-        return len(refs) > 100 and len(cmds) > 100   # both nodes answer good samples
+        return len(refs) > 20 and len(cmds) > 100   # both nodes answer good samples
     probe.spin_until(feed_until_referenced, 20.0, "references and identification answers")
-    for _, m in variants(good_sample(stamp + (k[0] + 100) * 1_000_000), {"alpha 1 m": [0.25, 52e5, 2e5, 50e5, 1.0, 0, 0, 0.37]}):
+    bad = variants(good_sample(stamp + (k[0] + 100) * 1_000_000),
+                   {"alpha 1 m": [0.25, 52e5, 2e5, 50e5, 1.0, 0, 0, 0.37]})
+    for label, m in bad:
         pub_s.publish(m)
+        if len(m.name) == len(m.position):   # a batch cannot even hold the others
+            pub_b.publish(as_batch(m))
         probe.spin_for(0.02)
+    pub_s.publish(NOT_CDR)
+    pub_b.publish(NOT_CDR)
     # a safety state without the keys, and one with nonsense values
     pub_safety.publish(DiagnosticStatus(name="selector", message="?", values=[]))
     pub_safety.publish(DiagnosticStatus(name="selector", values=[KeyValue(key="stopped", value="maybe")]))
     probe.spin_for(0.5)
-    assert all(len(r.position) == 4 and all(math.isfinite(v) for v in r.position) for r in refs)
+    assert all(len(p.positions) == len(p.velocities) == len(p.accelerations) == 1
+               and all(math.isfinite(v) for v in (*p.positions, *p.velocities, *p.accelerations))
+               for r in refs for p in r.points)
     assert finite_in_range(cmds) == []
-    assert "ignoring sample" in ref.output() and "ignoring sample" in ident.output()
+    assert "ignoring sample batch" in ref.output() and "ignoring sample" in ident.output()
     assert ref.running() and ident.running()
 
 
@@ -223,6 +271,7 @@ def test_reference_and_identification_ignore_bad_samples(processes, probe):
 def actuator_cases():
     pump = [(f"pump {label}", contract.PUMP_VOLTAGE, m)
             for label, m in variants(messages.pump_voltage_msg(2.0, 0), {"50 V": [50.0], "-11 V": [-11.0]})]
+    pump.append(("pump not CDR", contract.PUMP_VOLTAGE, NOT_CDR))
     valves = [(f"valves {label}", contract.VALVES, UInt8MultiArray(data=bytes(d)))
               for label, d in (("value 2", [2, 0, 0, 0, 0, 0, 0]), ("6 entries", [0] * 6),
                                ("8 entries", [0] * 8), ("empty", []))]
@@ -266,13 +315,13 @@ def test_simulator_refuses_every_bad_actuator_command_and_the_last_valid_holds(p
     sim = processes.start("hyd_plant_sim", "simulator")
     assert sim.wait_for_output("simulated rig up", 20.0), sim.output()
     diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
-    truth = probe.collect(contract.GROUND_TRUTH, JointState)
+    truth = probe.collect(contract.GROUND_TRUTH, JointTrajectory)
     cases, rep = inject_actuator_faults(probe, diag)
     refused = sum(int(rep[k]) for k in ("refused_pump", "refused_valves", "refused_load"))
     print(f"\n  simulator: {refused} of {len(cases)} bad commands refused; last: {rep['last_refusal']}")
     assert refused == len(cases), rep
     assert float(rep["pump_voltage_v"]) == 2.0 and float(rep["load_setpoint_pa"]) == 50e5
-    assert all(all(math.isfinite(v) for v in m.position) for m in truth[-500:])
+    assert truth and all(math.isfinite(v) for m in truth[-25:] for p in m.points for v in p.positions)
     assert sim.running()
 
 

@@ -9,7 +9,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import UInt8MultiArray
+from rclpy.serialization import serialize_message
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.config_files import config_dir
@@ -32,10 +34,18 @@ class Rig:
     def __init__(self, probe):
         self.probe = probe
         self.samples = probe.collect(contract.SAMPLE, JointState)
-        self.truth = probe.collect(contract.GROUND_TRUTH, JointState)
+        self.truth = probe.collect(contract.GROUND_TRUTH, JointTrajectory)
         self.pub_u = probe.publisher(contract.PUMP_VOLTAGE, JointState)
         self.pub_valves = probe.publisher(contract.VALVES, UInt8MultiArray)
         self.pub_load = probe.publisher(contract.LOAD_PRESSURE, FluidPressure)
+
+    def truth_at(self, stamp_ns: int):
+        """The true state of the sample stamped `stamp_ns` (from its 50 Hz batch), or None."""
+        for m in reversed(self.truth):
+            for st, values in messages.ground_truth_from_bytes(serialize_message(m)):
+                if st == stamp_ns:
+                    return values
+        return None
 
     def last(self):
         return messages.sample_from_msg(self.samples[-1])
@@ -70,13 +80,15 @@ def test_lockstep_command_in_sample_out(probe, processes):
     assert 2.0e-3 < dx < 3.2e-3, dx
     assert moving[-1].p_a > rest[-1].p_a + 5e5  # viscous load adds pressure in motion
     assert all(s.x_raw - s.x == pytest.approx(0.1234) for s in moving[-5:])
-    # the true state carries the same stamps; /clock follows the simulated time
-    probe.spin_until(lambda: any(messages.ns_from_time(m.header.stamp) == stamps[-1]
-                                 for m in rig.truth), 5.0, "ground truth of the last sample")
-    probe.spin_until(lambda: clock and messages.ns_from_time(clock[-1].clock) == stamps[-1], 5.0,
-                     "/clock at the last sample")
-    truth = next(messages.ground_truth_from_msg(m) for m in reversed(rig.truth)
-                 if messages.ns_from_time(m.header.stamp) == stamps[-1])
+    # the true state carries the same stamps (in its batches, the last one within 0.1 s);
+    # /clock follows the simulated time every 20 ms of it
+    probe.spin_until(lambda: rig.truth_at(stamps[-1]) is not None, 5.0,
+                     "ground truth of the last sample")
+    probe.spin_until(lambda: clock and stamps[-1] - 20 * PERIOD_NS
+                     < messages.ns_from_time(clock[-1].clock) <= stamps[-1], 5.0,
+                     "/clock within 20 ms of the last sample")
+    assert len(clock) < len(stamps) / 10    # the clock is not a 1 kHz topic
+    truth = rig.truth_at(stamps[-1])
     assert abs(truth["x"] - moving[-1].x) <= 10.5e-6  # the encoder is within half a step
     assert truth["v"] == pytest.approx(6.36e-3, rel=0.03)
 

@@ -62,12 +62,12 @@ def _decoded(data: bytes, what: str) -> tuple[int, tuple[str, ...], tuple[float,
     try:
         return cdr.decode_joint_state(data)
     except cdr.CdrError as exc:
-        raise MessageError(f"{what} is not a JointState: {exc}") from None
+        raise MessageError(f"{what}: {exc}") from None
 
 
 def sample_from_bytes(data: bytes) -> MeasuredSample:
     """Validated sample from a serialized JointState; MessageError says what is wrong."""
-    stamp, names, values = _decoded(data, "sample")
+    stamp, names, values = _decoded(data, "bad sample")
     try:
         return sample_from_channels(stamp, names, values)
     except SampleError as exc:
@@ -109,7 +109,7 @@ def pump_voltage_bytes(u: float, stamp_ns: int) -> bytes:
 
 def pump_voltage_from_bytes(data: bytes) -> tuple[int, float]:
     """(stamp [ns], u [V]) of a serialized pump command; MessageError as pump_voltage_from_msg."""
-    return _pump_voltage(*_decoded(data, "pump command"))
+    return _pump_voltage(*_decoded(data, "pump command is not a JointState"))
 
 
 def stamp_of_bytes(data: bytes) -> int:

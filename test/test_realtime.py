@@ -1,0 +1,76 @@
+"""Real-time scheduling of the loop's processes (realtime.py), in processes of their own: raised
+where the OS allows it, refused with the reason -- and running on -- where it does not."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+PROBE = r"""
+import json, os, sys, threading, time
+from hyd_msgs_util.realtime import raise_to_realtime, scheduling_of, thread_ids, locked_bytes
+before = threading.Thread(target=time.sleep, args=(1.0,)); before.start()
+r = raise_to_realtime(int(sys.argv[1]), sys.argv[2] == "1", [int(c) for c in sys.argv[3:]])
+after = threading.Thread(target=time.sleep, args=(1.0,)); after.start()   # started later: inherits
+print(json.dumps({"done": r.done, "refused": r.refused, "text": r.text(),
+                  "threads": [scheduling_of(t) for t in thread_ids()],
+                  "affinity": [sorted(os.sched_getaffinity(t)) for t in thread_ids()],
+                  "locked": locked_bytes()}))
+"""
+
+
+def _probe(*args, prefix=()):
+    out = subprocess.run([*prefix, sys.executable, "-c", PROBE, *map(str, args)],
+                         capture_output=True, text=True, timeout=60, env=dict(os.environ))
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+def _privileged() -> bool:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except PermissionError:
+        return False
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return True
+
+
+@pytest.mark.skipif(not _privileged(), reason="this machine grants no SCHED_FIFO to the tests "
+                    "(not root, no rtprio limit): the refusal test below covers that case")
+def test_raised_all_threads_pinned_and_locked():
+    last = sorted(os.sched_getaffinity(0))[-1]
+    r = _probe(12, 1, -1)
+    assert not r["refused"], r["text"]
+    assert len(r["threads"]) == 3
+    assert all(t == [os.SCHED_FIFO, 12] for t in r["threads"])       # also the thread started later
+    assert all(a == [last] for a in r["affinity"])
+    assert r["locked"] > 10 << 20
+    assert f"on CPU {last}" in r["text"] and "SCHED_FIFO priority 12" in r["text"]
+
+
+def test_refused_by_the_os_says_why_and_runs_on():
+    if shutil.which("setpriv") is None or shutil.which("prlimit") is None:
+        pytest.skip("setpriv/prlimit (util-linux) are needed to take the rights away")
+    # no CAP_SYS_NICE / CAP_IPC_LOCK, rtprio limit 0, memlock 64 KiB: as on a PC without rtprio
+    r = _probe(12, 1, prefix=("prlimit", "--rtprio=0", "--memlock=65536:65536", "setpriv",
+                               "--bounding-set=-sys_nice,-ipc_lock"))
+    assert all(t == [os.SCHED_OTHER, 0] for t in r["threads"])
+    assert r["locked"] == 0
+    text = " ".join(r["refused"])
+    assert "SCHED_FIFO priority 12: Operation not permitted" in text and "rtprio limit 0" in text
+    assert "mlockall" in text and "memlock limit 65536 bytes" in text
+
+
+def test_unknown_cpu_is_refused_and_the_rest_still_applies():
+    r = _probe(0, 0, 4096)
+    assert r["refused"] == ["CPU affinity [4096]: CPU 4096 is not among the usable CPUs "
+                            f"{sorted(os.sched_getaffinity(0))}"]
+    assert all(t == [os.SCHED_OTHER, 0] for t in r["threads"])
+
+
+def test_priority_out_of_range_is_a_programming_error():
+    from hyd_msgs_util.realtime import raise_to_realtime
+    with pytest.raises(ValueError):
+        raise_to_realtime(100, False)
