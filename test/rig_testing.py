@@ -4,7 +4,6 @@ from __future__ import annotations
 import time
 from typing import Callable, Optional
 
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter

@@ -11,7 +11,6 @@ import os
 import re
 import shutil
 
-import pytest
 
 from hyd_msgs_util.config_files import config_dir
 from hyd_msgs_util.launcher import NodeProcess, param_args

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from hyd_msgs_util.valve_modes import LoadSide, Port, default_mode_table
+from hyd_msgs_util.valve_modes import default_mode_table
 from hyd_plant_sim.plant_model import PlantModel, Ports, rest_state, steady_pressures, steady_speed
 from hyd_plant_sim.rig_params import default_rig_params
 

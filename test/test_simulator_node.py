@@ -2,7 +2,6 @@
 import math
 import os
 import shutil
-from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray

@@ -24,7 +24,6 @@ No rclpy import.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np

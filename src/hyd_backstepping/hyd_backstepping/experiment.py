@@ -12,7 +12,6 @@ it gets every sample's truth. Used by the main job and by the closed-loop tests.
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Optional, Sequence

@@ -17,7 +17,6 @@ import argparse
 import os
 import signal
 import sys
-import time
 from pathlib import Path
 from typing import Optional, Sequence
 

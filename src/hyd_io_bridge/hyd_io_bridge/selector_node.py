@@ -12,7 +12,7 @@ later sees it). Every event goes to the log and /diagnostics with its reason. Lo
 from __future__ import annotations
 
 import time
-from typing import Any, Mapping
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType

@@ -22,7 +22,7 @@ from rclpy.task import Future
 
 from hyd_msgs_util.node_main import run_node
 from hyd_msgs_util.rig_errors import StartupError
-from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
+from hyd_msgs_util.ros_params import ParameterBinder
 from hyd_msgs_util.sample import MeasuredSample
 from hyd_plant_sim.simulator import RigSimulator
 from hyd_plant_sim.simulator_node import SimulatorNode
