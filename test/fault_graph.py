@@ -80,23 +80,17 @@ def run_short(g: Graph, name="poly-10mm-2s"):
     return g.session.run_trajectory(TRAJ[name], timeout=120.0)
 
 
-def loop_runs_again(g: Graph, attempts: int = 8) -> str:
+def loop_runs_again(g: Graph) -> str:
     """Real time: reset, mode 1, and the controller's commands drive the pump for 1.5 s without
-    a trip. A trip within that time is repeated (up to `attempts`): in real time on this 2-core
-    VM a stalled process trips the 50 ms watchdogs -- correctly -- now and then (issue 3)."""
+    a trip."""
     s = g.session
-    causes = []
-    for _ in range(attempts):
-        s.ensure_running()
-        n = len(g.pump)
-        s._pause(1.5)
-        if not g.stopped():
-            driven = sum(1 for _, u in g.pump[n:] if u != 0.0)
-            assert driven > 500, f"only {driven} controller commands on the pump in 1.5 s"
-            return f"loop running again ({driven} commands in 1.5 s; trips first: {causes or 0})"
-        causes.append(s.safety.get("cause"))
-        s._pause(0.5)
-    raise AssertionError(f"the loop tripped {attempts} times after the restart: {causes}")
+    s.ensure_running()
+    n = len(g.pump)
+    s._pause(1.5)
+    assert not g.stopped(), f"the loop tripped after the restart: {s.safety.get('cause')}"
+    driven = sum(1 for _, u in g.pump[n:] if u != 0.0)
+    assert driven > 1000, f"only {driven} controller commands on the pump in 1.5 s"
+    return f"loop running again ({driven} commands in 1.5 s)"
 
 
 def first_of_the_stop(pump):

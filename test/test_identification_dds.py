@@ -117,7 +117,6 @@ def test_sweep_converges_everywhere_and_matches_the_true_limit_cycle(rig):
     assert (out / "result.png").stat().st_size > 10_000
 
 
-@pytest.mark.realtime   # an operator's all-stop racing the running sweep: see test/pytest.ini
 def test_all_stop_during_a_sweep_zeroes_the_actuators_at_once_and_aborts_it(rig, probe):
     group, session, out = rig
     session.ensure_running()
