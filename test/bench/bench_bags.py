@@ -1,13 +1,16 @@
 """Bag benchmarks (issue 6): the recorder's headroom, and the analysis against bare rosbags.
 
-    test/bench/run.sh bench_bags.py [--minutes 10] [--seconds 10]
+    test/bench/run.sh bench_bags.py [--minutes 10] [--seconds 10] [--short]
 
-1. Headroom: a publisher process sends k JointState topics of the contract at 1 kHz (each with
-   its contract QoS), the recorder records them for `--seconds`; published vs recorded per k = 1..6.
-2. Analysis time: a synthetic `--minutes` bag at 1 kHz (sample + ground truth + pump voltage, as
-   the graph records them) is written with rosbags; `hyd_bag summary`'s work (read + decode +
-   summary) is timed against a bare rosbags AnyReader iteration that deserialises the same
-   messages, in the same run (CPU time, best of 2).
+1. Headroom: a publisher process sends k of the contract's 1 kHz JointState topics (each with
+   its contract QoS), the recorder records them -- named explicitly, as one may to look into the
+   loop -- for `--seconds`; published vs recorded per k = 1..4.
+2. Analysis time: a synthetic `--minutes` bag of 1 kHz signals as the graph records them -- the
+   sample, ground truth and pump command batches, 20 rows per message at 50 Hz -- is written
+   with rosbags; `hyd_bag summary`'s work (read + decode + the rows of the batches + summary) is
+   timed against a bare rosbags AnyReader iteration that deserialises the same messages, in the
+   same run (CPU time, best of 2).
+`--short`: 2 s, k = 1..2 and a 12 s bag (the default test run checks that the script works).
 """
 from __future__ import annotations
 
@@ -22,10 +25,9 @@ from pathlib import Path
 
 from hyd_msgs_util import contract
 from hyd_msgs_util.bag_writer import SplitBagWriter, typestore
-from hyd_msgs_util.launcher import ProcessGroup, find_executable, param_args
+from hyd_msgs_util.launcher import ProcessGroup, param_args
 
-TOPICS = [contract.SAMPLE, contract.GROUND_TRUTH, contract.PUMP_VOLTAGE, contract.CONTROL_COMMAND,
-          contract.REFERENCE, contract.MANUAL_COMMAND]
+TOPICS = [t for t in contract.TOPICS if t.type_name == "sensor_msgs/msg/JointState"]
 
 PUBLISHER = r'''
 import sys, time, rclpy
@@ -55,10 +57,10 @@ time.sleep(1.0)
 '''
 
 
-def headroom(seconds: float) -> None:
+def headroom(seconds: float, k_max: int) -> None:
     print(f"1. recorder headroom: k JointState topics at 1 kHz for {seconds:g} s")
     from hyd_msgs_util.bag_reader import read
-    for k in range(1, len(TOPICS) + 1):
+    for k in range(1, min(k_max, len(TOPICS)) + 1):
         out = Path(tempfile.mkdtemp())
         names = ",".join(t.name for t in TOPICS[:k])
         with ProcessGroup(env=dict(os.environ), echo=None) as g:
@@ -84,27 +86,26 @@ def analysis_ratio(minutes: float) -> None:
     from rosbags.highlevel import AnyReader
     from hyd_msgs_util.bag_analysis import summary
     from hyd_msgs_util.bag_reader import read
+    from hyd_msgs_util import messages
+    from hyd_msgs_util.sample import GROUND_TRUTH_CHANNELS, SAMPLE_CHANNELS
     ts = typestore()
-    js = ts.types["sensor_msgs/msg/JointState"]
-    hdr = ts.types["std_msgs/msg/Header"]
-    tm = ts.types["builtin_interfaces/msg/Time"]
     out = Path(tempfile.mkdtemp())
-    topics = {t.name: t.type_name for t in TOPICS[:3]}
-    w = SplitBagWriter(out, "bench", topics)
+    batches = {contract.SAMPLE_BATCH.name: SAMPLE_CHANNELS,
+               contract.GROUND_TRUTH.name: GROUND_TRUTH_CHANNELS,
+               contract.PUMP_VOLTAGE_BATCH.name: (contract.PUMP_CHANNEL,)}
+    w = SplitBagWriter(out, "bench", {t: "trajectory_msgs/msg/JointTrajectory" for t in batches})
     n = int(minutes * 60 * 1000)
+    rows = 20
     t0 = time.process_time()
-    names = {contract.SAMPLE.name: ["x_c", "p_A", "p_B", "p_L", "alpha", "end_left", "end_right", "x_raw"],
-             contract.GROUND_TRUTH.name: ["x", "v", "p_A", "p_B", "p_L", "alpha", "alpha_dot"],
-             contract.PUMP_VOLTAGE.name: ["u_pump"]}
-    import numpy as np
-    for k in range(n):
-        sec, nsec = divmod(k * 1_000_000, 1_000_000_000)
-        for topic, chans in names.items():
-            m = js(header=hdr(stamp=tm(sec=sec, nanosec=nsec), frame_id=""), name=chans,
-                   position=np.full(len(chans), 0.25), velocity=np.empty(0), effort=np.empty(0))
-            w.write(topic, 1_000_000_000_000 + k * 1_000_000, ts.serialize_cdr(m, js.__msgtype__))
+    for k in range(0, n, rows):
+        for topic, chans in batches.items():
+            # the bytes the simulator and the selector send (messages.series_bytes)
+            data = messages.series_bytes(chans, [((k + i) * 1_000_000, [0.25] * len(chans))
+                                                 for i in range(rows)])
+            w.write(topic, 1_000_000_000_000 + (k + rows) * 1_000_000, data)
     w.close()
-    print(f"  wrote {3 * n} messages in {time.process_time() - t0:.1f} s CPU "
+    print(f"  wrote {3 * n // rows} batches of {rows} rows ({3 * n} rows) in "
+          f"{time.process_time() - t0:.1f} s CPU "
           f"({sum(f.stat().st_size for f in (out / 'bench').iterdir()) / 1e6:.0f} MB)")
     bag = out / "bench"
 
@@ -119,7 +120,8 @@ def analysis_ratio(minutes: float) -> None:
     def ours() -> int:
         d = read(bag)
         summary(d)
-        return sum(len(v) for v in d.messages.values())
+        return sum(len(d.messages[t]) for t in (contract.SAMPLE.name, contract.GROUND_TRUTH.name,
+                                                 contract.PUMP_VOLTAGE.name))   # rows
 
     best = {}
     for name, fn in (("bare rosbags", bare), ("hyd_bag summary", ours)) * 2:
@@ -127,7 +129,8 @@ def analysis_ratio(minutes: float) -> None:
         count = fn()
         dt = time.process_time() - t
         best[name] = min(best.get(name, 1e9), dt)
-        print(f"  {name}: {count} messages in {dt:.1f} s CPU", flush=True)
+        what = "messages" if fn is bare else "rows"
+        print(f"  {name}: {count} {what} in {dt:.1f} s CPU", flush=True)
     print(f"  ratio hyd_bag summary / bare rosbags iteration: "
           f"{best['hyd_bag summary'] / best['bare rosbags']:.2f} (best of 2 each)")
     shutil.rmtree(out, ignore_errors=True)
@@ -139,9 +142,12 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--skip-headroom", action="store_true")
     ap.add_argument("--skip-analysis", action="store_true")
+    ap.add_argument("--short", action="store_true", help="seconds, not minutes: does it work")
     opts = ap.parse_args()
+    if opts.short:
+        opts.seconds, opts.minutes = 2.0, 0.2
     if not opts.skip_headroom:
-        headroom(opts.seconds)
+        headroom(opts.seconds, 2 if opts.short else len(TOPICS))
     if not opts.skip_analysis:
         analysis_ratio(opts.minutes)
     return 0

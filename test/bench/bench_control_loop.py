@@ -1,220 +1,293 @@
 #!/usr/bin/env python3
-"""Benchmark of the closed loop (issue 3). Prints figures; asserts nothing.
+"""Benchmark of the closed loop. Prints figures; asserts nothing.
 
-    test/bench/run.sh bench_control_loop.py [--seconds 10] [--skip-tracking]
+    test/bench/run.sh bench_control_loop.py [--seconds 10] [--short] [--skip-tracking] [--skip-latency]
 
-1. Tracking of the test set: lockstep with separate processes, real time with separate processes
-   at 1 kHz, and real time composed (one process) -- max / RMS error, max |u|, faults, wall time;
-   the lockstep real-time factor (rig seconds per wall second).
-2. Loop latency in real time at 1 kHz, from a sample's stamp to the receipt (in another process)
-   of the command that answers it: median, p99, and missed periods (no answer within one period,
-   or none at all) -- against a bare rclpy ping-pong of the same message types between two
-   processes in the same run (one publishes an 8-channel JointState at 1 kHz, the other answers
-   each with a 1-channel JointState of the same stamp), as a ratio. For both executors.
+1. Tracking of the test set (true position - reference, 50 bar load) in lockstep with separate
+   processes, in real time at 1 kHz with separate processes and the recorder on (as the main
+   job runs it), and in real time composed (one process) -- max / RMS error, max |u|, faults,
+   wall time -- with the CPU share of every process of the graph while the test set runs.
+2. Loop latency in real time at 1 kHz: a probe (at the loop's priority, on the CPU the loop
+   leaves free) sees every sample and every command that answers one. From the sample's stamp
+   and from the sample's arrival at the probe to the arrival of its answer: median, p99, and
+   unanswered samples -- for the graph (simulator, selector, reference, controller in mode 1)
+   against two bare rclpy set-ups of the same message types in the same run, scheduled as the
+   loop (config/realtime.yaml): the 2-process ping-pong (ping publishes the 8-channel sample
+   at 1 kHz, pong answers it) and the bare loop, the graph's message pattern without its work
+   (a 'rig' publishes the sample to a 'controller' and a 'selector', the controller answers the
+   selector, the selector the rig: 3 publishes and 4 deliveries per period). Both executors
+   with the full run, the events executor (the default) with --short.
+`--short` (the default test run): poly-10mm-2s only, 2 s of latency: the script works.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
 
-SAMPLE_NAMES = ["x_c", "p_A", "p_B", "p_L", "alpha", "end_left", "end_right", "x_raw"]
+from bench_rt import cpu_seconds, cpu_shares, raise_beside_the_loop, raise_like_the_loop, shares_line
+
+SAMPLE_T, CONTROL_T, COMMAND_T = "/bench/sample", "/bench/control", "/bench/command"
+LOOP_NODES = ("simulator", "selector", "controller", "composed")
 
 
-# ----------------------------------------------------------------------------- ping-pong baseline
-def ping() -> int:
-    """1 kHz timer: publish an 8-channel JointState stamped now (the 'sample')."""
+# ----------------------------------------------------------------------------- bare processes
+def bare(role: str) -> int:
+    """One bare process, scheduled like the loop's nodes once up: `ping` (the rig: a 1 kHz timer
+    publishing a sample-size JointState stamped now; in the bare loop it also takes the
+    selector's command, as the simulator does), `pong` (answers each sample), `controller`
+    (answers each sample on the control topic), `selector` (takes the sample and the control
+    command, sends the command). Pre-serialized JointStates, as the loop sends them."""
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from hyd_msgs_util import contract
+    from hyd_msgs_util import cdr, contract
     from hyd_msgs_util.node_main import init_with_signal_stop, make_executor, spin_until_shutdown
-    init_with_signal_stop()
-    node = rclpy.create_node("bench_ping")
-    pub = node.create_publisher(JointState, "/bench/sample", contract.SAMPLE.qos)
+    from hyd_msgs_util.sample import SAMPLE_CHANNELS
 
-    def tick():
-        m = JointState()
-        m.header.stamp = node.get_clock().now().to_msg()
-        m.name = SAMPLE_NAMES
-        m.position = [0.25, 52e5, 2e5, 50e5, 0.001, 0.0, 0.0, 0.37]
-        pub.publish(m)
-    node.create_timer(0.001, tick)
+    init_with_signal_stop()
+    node = rclpy.create_node(f"bench_{role}")
+    values = [0.25, 52e5, 2e5, 50e5, 0.001, 0.0, 0.0, 0.37]
+    pump = (contract.PUMP_CHANNEL,)
+
+    def sub(topic, cb, qos):
+        node.create_subscription(JointState, topic, cb, qos, raw=True)
+    if role == "ping":
+        pub = node.create_publisher(JointState, SAMPLE_T, contract.SAMPLE.qos)
+        clock = node.get_clock()
+        node.create_timer(0.001, lambda: pub.publish(
+            cdr.encode_joint_state(clock.now().nanoseconds, SAMPLE_CHANNELS, values)))
+        sub(COMMAND_T, lambda d: cdr.decode_joint_state(d), contract.PUMP_VOLTAGE.qos)
+    elif role in ("pong", "controller"):
+        pub = node.create_publisher(JointState, COMMAND_T if role == "pong" else CONTROL_T,
+                                    contract.PUMP_VOLTAGE.qos)
+        sub(SAMPLE_T, lambda d: pub.publish(cdr.encode_joint_state(
+            cdr.decode_joint_state(d)[0], pump, (1.0,))), contract.NEWEST_SAMPLE_QOS)
+    elif role == "selector":
+        pub = node.create_publisher(JointState, COMMAND_T, contract.PUMP_VOLTAGE.qos)
+        sub(SAMPLE_T, lambda d: cdr.decode_joint_state(d), contract.SAMPLE.qos)
+        sub(CONTROL_T, lambda d: pub.publish(cdr.encode_joint_state(
+            cdr.decode_joint_state(d)[0], pump, (1.0,))), contract.CONTROL_COMMAND.qos)
     ex = make_executor()
     ex.add_node(node)
-    spin_until_shutdown(ex)
+    spin_until_shutdown(ex, when_up=raise_like_the_loop)
+    node.destroy_node()
     rclpy.try_shutdown()
     return 0
 
 
-def pong() -> int:
-    """Answer each 'sample' at once with a 1-channel JointState of the same stamp."""
-    import rclpy
-    from sensor_msgs.msg import JointState
-
-    from hyd_msgs_util import contract
-    from hyd_msgs_util.node_main import init_with_signal_stop, make_executor, spin_until_shutdown
-    init_with_signal_stop()
-    node = rclpy.create_node("bench_pong")
-    pub = node.create_publisher(JointState, "/bench/command", contract.PUMP_VOLTAGE.qos)
-
-    def on_sample(m):
-        r = JointState()
-        r.header.stamp = m.header.stamp
-        r.name = ["u_pump"]
-        r.position = [1.0]
-        pub.publish(r)
-    node.create_subscription(JointState, "/bench/sample", on_sample, contract.SAMPLE.qos)
-    ex = make_executor()
-    ex.add_node(node)
-    spin_until_shutdown(ex)
-    rclpy.try_shutdown()
-    return 0
-
-
-def collect(sample_topic: str, command_topic: str, seconds: float) -> tuple[np.ndarray, np.ndarray]:
-    """(stamps of samples seen, receipt time - stamp of each command) [ns], after a 2 s warm-up."""
+def probe(sample_topic: str, command_topic: str, seconds: float) -> int:
+    """Every sample's stamp and arrival, every command's stamp and arrival [ns, system clock],
+    for `seconds` after a 2 s warm-up; JSON on stdout."""
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from hyd_msgs_util import messages
+    from hyd_msgs_util import cdr
     from hyd_msgs_util.node_main import make_executor
+    print(raise_beside_the_loop(), file=sys.stderr, flush=True)
     rclpy.init()
     node = rclpy.create_node("bench_probe")
-    clock = node.get_clock()
-    samples: list[int] = []
-    latency: dict[int, int] = {}
+    samples: list[tuple[int, int]] = []
+    commands: dict[int, int] = {}
     on = [False]
 
-    def on_sample(m):
+    def on_sample(d):
         if on[0]:
-            samples.append(messages.ns_from_time(m.header.stamp))
+            samples.append((cdr.decode_joint_state(d)[0], time.time_ns()))
 
-    def on_cmd(m):
+    def on_command(d):
         if on[0]:
-            s = messages.ns_from_time(m.header.stamp)
-            latency.setdefault(s, clock.now().nanoseconds - s)
-    deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
-    node.create_subscription(JointState, sample_topic, on_sample, deep)
-    node.create_subscription(JointState, command_topic, on_cmd,
-                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+            commands.setdefault(cdr.decode_joint_state(d)[0], time.time_ns())
+    # deep queues: the probe must not count its own queue's drops as the loop's
+    node.create_subscription(JointState, sample_topic, on_sample,
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+    node.create_subscription(JointState, command_topic, on_command,
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=True)
     ex = make_executor()
     ex.add_node(node)
-    end = time.monotonic() + 2.0
-    while time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
-    on[0] = True
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
+    for duration, record in ((2.0, False), (seconds, True)):
+        on[0] = record
+        end = time.monotonic() + duration
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
     on[0] = False
     node.destroy_node()
     rclpy.try_shutdown()
-    stamps = np.array(sorted(samples), dtype=np.int64)
-    lat = np.array([latency.get(s, -1) for s in stamps], dtype=np.int64)
-    return stamps, lat
+    print(json.dumps({"samples": samples, "commands": commands}))
+    return 0
 
 
-def latency_figures(lat: np.ndarray) -> tuple[float, float, int, int]:
-    """(median ms, p99 ms, answered late (> 1 period), never answered)."""
-    answered = lat[lat >= 0] / 1e6
-    return (float(np.median(answered)), float(np.percentile(answered, 99)),
-            int(np.sum(answered > 1.0)), int(np.sum(lat < 0)))
+# ----------------------------------------------------------------------------- measuring
+def run_probe(sample_topic: str, command_topic: str, seconds: float, env) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--probe", sample_topic, command_topic,
+                          str(seconds)], env=env, capture_output=True, text=True,
+                         timeout=seconds + 60)
+    if out.returncode != 0:
+        raise SystemExit(f"probe failed: {out.stderr[-2000:]}")
+    return json.loads(out.stdout)
 
 
-def run_latency(seconds: float) -> None:
-    from hyd_msgs_util import contract
-    from hyd_msgs_util.launcher import ProcessGroup, param_args
-    base_env = dict(os.environ)
-    for executor in ("events", "single"):
-        env = dict(base_env, HYD_RIG_EXECUTOR=executor)
-        procs = [subprocess.Popen([sys.executable, __file__, mode], env=env,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-                 for mode in ("--ping", "--pong")]
-        time.sleep(1.0)
-        os.environ["HYD_RIG_EXECUTOR"] = executor
-        _, lat_b = collect("/bench/sample", "/bench/command", seconds)
-        for p in procs:
+def latency_figures(got: dict) -> dict:
+    """From stamp and from the sample's arrival at the probe: median and p99 [ms]; unanswered."""
+    samples = np.array(got["samples"], dtype=np.int64).reshape(-1, 2)
+    answer = {int(k): v for k, v in got["commands"].items()}
+    # the last 50 ms of samples may be answered after the probe stopped listening
+    if len(samples):
+        samples = samples[samples[:, 0] < samples[:, 0].max() - 50_000_000]
+    t_ans = np.array([answer.get(int(s), -1) for s in samples[:, 0]], dtype=np.int64)
+    ok = t_ans >= 0
+    from_stamp = (t_ans[ok] - samples[ok, 0]) / 1e6
+    from_arrival = (t_ans[ok] - samples[ok, 1]) / 1e6
+    return {"n": int(len(samples)), "unanswered": int(np.sum(~ok)),
+            "stamp_p50": float(np.median(from_stamp)) if ok.any() else float("nan"),
+            "stamp_p99": float(np.percentile(from_stamp, 99)) if ok.any() else float("nan"),
+            "arrival_p50": float(np.median(from_arrival)) if ok.any() else float("nan"),
+            "arrival_p99": float(np.percentile(from_arrival, 99)) if ok.any() else float("nan")}
+
+
+def bare_setup(roles, seconds: float, env) -> tuple[dict, dict]:
+    procs = {r: subprocess.Popen([sys.executable, __file__, "--bare", r], env=env,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for r in roles}
+    try:
+        time.sleep(1.5)
+        c0 = {r: cpu_seconds(p.pid) for r, p in procs.items()}
+        t0 = time.monotonic()
+        got = run_probe(SAMPLE_T, COMMAND_T, seconds, env)
+        shares = cpu_shares(c0, {r: cpu_seconds(p.pid) for r, p in procs.items()},
+                            time.monotonic() - t0)
+    finally:
+        for p in procs.values():
             p.send_signal(2)
             p.wait(10)
-        loops = {}
-        for composed in (False, True):
-            with ProcessGroup(env=env, echo=None) as g:
-                if composed:
-                    g.start("hyd_backstepping", "composed")
-                else:
-                    g.start("hyd_plant_sim", "simulator", param_args({"publish_ground_truth": False}))
-                    g.start("hyd_backstepping", "reference")
-                    g.start("hyd_backstepping", "controller", [
-                        "-r", f"{contract.CONTROL_COMMAND.name}:={contract.PUMP_VOLTAGE.name}"])
-                time.sleep(2.0)
-                loops[composed] = collect(contract.SAMPLE.name, contract.PUMP_VOLTAGE.name, seconds)[1]
-        b = latency_figures(lat_b)
-        print(f"  executor {executor:<6} bare ping-pong       : median {b[0]:.3f} ms, p99 {b[1]:.3f} ms, "
-              f"late {b[2]}, unanswered {b[3]} of {len(lat_b)}")
-        for composed, lat_g in loops.items():
-            gr = latency_figures(lat_g)
-            label = "control loop, composed" if composed else "control loop, 3 procs "
-            print(f"  executor {executor:<6} {label}: median {gr[0]:.3f} ms, p99 {gr[1]:.3f} ms, "
-                  f"late {gr[2]}, unanswered {gr[3]} of {len(lat_g)}   "
-                  f"=> p99 ratio {gr[1] / b[1]:.2f} (goal <= 1.2)")
+    return latency_figures(got), shares
 
 
-def run_tracking() -> None:
+def graph_setup(seconds: float, env) -> tuple[dict, dict]:
+    import rclpy
+
+    from hyd_backstepping.experiment import RigSession
+    from hyd_backstepping.graph_spec import graph_nodes
+    from hyd_backstepping.main_job import LOAD_PRESSURE, start_node
+    from hyd_msgs_util import contract
+    from hyd_msgs_util.launcher import ProcessGroup
+    rclpy.init()
+    try:
+        with ProcessGroup(env=env, echo=None) as g:
+            for spec in graph_nodes(lockstep=False):
+                start_node(g, spec)
+            s = RigSession("bench_latency")
+            s.wait_for_graph()
+            s.prepare_rig(LOAD_PRESSURE)   # mode 1: the controller's commands go through
+            s._pause(1.0)
+            c0 = {n.name: cpu_seconds(n.proc.pid) for n in g.nodes}
+            t0 = time.monotonic()
+            got = run_probe(contract.SAMPLE.name, contract.PUMP_VOLTAGE.name, seconds, env)
+            shares = cpu_shares(c0, {n.name: cpu_seconds(n.proc.pid) for n in g.nodes},
+                                time.monotonic() - t0)
+            stopped = s.safety.get("stopped") == "True"
+            s.close()
+    finally:
+        rclpy.try_shutdown()
+    fig = latency_figures(got)
+    fig["all_stop"] = stopped
+    return fig, shares
+
+
+def run_latency(seconds: float, executors) -> None:
+    for executor in executors:
+        env = dict(os.environ, HYD_RIG_EXECUTOR=executor)
+        rows = [("bare ping-pong (2 procs)", *bare_setup(("ping", "pong"), seconds, env)),
+                ("bare loop (3 procs)", *bare_setup(("ping", "controller", "selector"), seconds, env)),
+                ("the graph (4 procs)", *graph_setup(seconds, env))]
+        print(f"  executor {executor}:")
+        for label, f, shares in rows:
+            print(f"    {label:<25} from stamp p50 {f['stamp_p50']:.3f} p99 {f['stamp_p99']:.3f} ms; "
+                  f"from arrival p50 {f['arrival_p50']:.3f} p99 {f['arrival_p99']:.3f} ms; "
+                  f"unanswered {f['unanswered']} of {f['n']} ({100.0 * f['unanswered'] / max(f['n'], 1):.2f} %)"
+                  + ("  ALL-STOP during the run" if f.get("all_stop") else ""))
+            print(f"      CPU: {shares_line(shares)}")
+        g = rows[2][1]
+        for label, f, _ in rows[:2]:
+            print(f"    => graph / {label}: p99 ratio from stamp {g['stamp_p99'] / f['stamp_p99']:.2f}, "
+                  f"from arrival {g['arrival_p99'] / f['arrival_p99']:.2f} (goal <= 1.2)")
+
+
+def run_tracking(names, with_composed: bool) -> None:
     import rclpy
 
     from hyd_backstepping.experiment import RigSession
     from hyd_backstepping.main_job import LOAD_PRESSURE, start_graph
     from hyd_backstepping.trajectories import load_trajectory_file
-    from hyd_msgs_util.config_files import config_path, load_yaml
-    from hyd_msgs_util.launcher import ProcessGroup
-        trajectories = load_trajectory_file(config_path("trajectories.yaml"))
-    names = load_yaml(config_path("trajectories.yaml"))["test_set"]
-    for label, lockstep, composed in (("lockstep, separate processes", True, False),
-                                      ("real time 1 kHz, separate processes", False, False),
-                                      ("real time 1 kHz, composed (one process)", False, True)):
+    from hyd_msgs_util import contract
+    from hyd_msgs_util.config_files import config_path
+    from hyd_msgs_util.launcher import ProcessGroup, param_args
+    trajectories = load_trajectory_file(config_path("trajectories.yaml"))
+    variants = [("lockstep, separate processes", True, False, False),
+                ("real time 1 kHz, separate processes, recorder on", False, False, True)]
+    if with_composed:
+        variants.append(("real time 1 kHz, composed (one process)", False, True, False))
+    for label, lockstep, composed, record in variants:
         print(f"  {label}:")
         rclpy.init()
-        with ProcessGroup(env=dict(os.environ), echo=None) as g:
+        with ProcessGroup(env=dict(os.environ), echo=None) as g, \
+                tempfile.TemporaryDirectory() as bags:
+            if record:
+                rec = g.start("hyd_msgs_util", "recorder",
+                              param_args({"output_dir": bags, "prefix": "bench"}))
+                rec.wait_for_output("recording", 30.0)
             start_graph(g, lockstep, composed)
             s = RigSession("bench_session")
             s.wait_for_graph()
+            if record:
+                s.wait_for_recorder([contract.SAMPLE_BATCH.name])
             s.prepare_rig(LOAD_PRESSURE)
             rig = wall = 0.0
+            c0, t0 = {n.name: cpu_seconds(n.proc.pid) for n in g.nodes}, time.monotonic()
             for n in names:
                 r = s.run_trajectory(trajectories[n])
                 rig += r.t[-1]
                 wall += r.wall_s
-                print(f"    {r.line()}")
+                print(f"    {r.line()}", flush=True)
+            shares = cpu_shares(c0, {n.name: cpu_seconds(n.proc.pid) for n in g.nodes},
+                                time.monotonic() - t0)
             s.close()
         rclpy.try_shutdown()
         print(f"    rig time / wall time (incl. resets and starts): {rig / wall:.2f}")
+        print(f"    CPU while the runs ran: {shares_line(shares, LOOP_NODES)}")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--seconds", type=float, default=10.0, help="latency: seconds per set-up")
+    ap.add_argument("--short", action="store_true", help="poly-10mm-2s, 2 s latency: does it work")
     ap.add_argument("--skip-tracking", action="store_true")
     ap.add_argument("--skip-latency", action="store_true")
-    ap.add_argument("--ping", action="store_true", help=argparse.SUPPRESS)
-    ap.add_argument("--pong", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--bare", help=argparse.SUPPRESS)
+    ap.add_argument("--probe", nargs=3, help=argparse.SUPPRESS)
     opts = ap.parse_args()
-    if opts.ping:
-        return ping()
-    if opts.pong:
-        return pong()
+    if opts.bare:
+        return bare(opts.bare)
+    if opts.probe:
+        return probe(opts.probe[0], opts.probe[1], float(opts.probe[2]))
+    from hyd_msgs_util.config_files import config_path, load_yaml
+    names = (["poly-10mm-2s"] if opts.short
+             else load_yaml(config_path("trajectories.yaml"))["test_set"])
     print(f"hyd-rig control loop benchmark ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores)")
     if not opts.skip_tracking:
-        print("1. tracking of the test set (true position - reference), 50 bar load:")
-        run_tracking()
+        print("1. tracking (true position - reference), 50 bar load:")
+        run_tracking(names, with_composed=not opts.short)
     if not opts.skip_latency:
-        print(f"2. loop latency, real time 1 kHz, {opts.seconds:g} s each, sample stamp -> command receipt:")
-        run_latency(opts.seconds)
+        seconds = 2.0 if opts.short else opts.seconds
+        print(f"2. loop latency, real time 1 kHz, {seconds:g} s each, sample -> answer at the probe:")
+        run_latency(seconds, ("events",) if opts.short else ("events", "single"))
     return 0
 
 

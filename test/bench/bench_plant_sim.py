@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark of the plant model and the simulator node (issue 2). Prints figures; asserts nothing.
 
-    test/bench/run.sh bench_plant_sim.py [--node-seconds 10]
+    test/bench/run.sh bench_plant_sim.py [--node-seconds 10] [--short]
 
 1. Model real-time factor on one core: simulated seconds per CPU second of RigSimulator.step
    (plant + sensors) and of PlantModel.step alone.
@@ -75,18 +75,18 @@ def errors(sol: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     return err[IX], max(err[IPA], err[IPB], err[IPL])
 
 
-def against_lsoda(n: int = 2000) -> None:
+def against_lsoda(n: int = 2000, repeats: int = 3) -> None:
     prm = default_rig_params()
     s0 = rest_state(prm, 0.25, 50e5, MODE1)
     ref = solve_held_input(prm, s0, MODE1, sine, H, n, method="Radau", rtol=1e-9)
-    ours, t_ours = best_of(3, lambda: fixed_step_solution(prm, s0, MODE1, sine, H, n))
+    ours, t_ours = best_of(repeats, lambda: fixed_step_solution(prm, s0, MODE1, sine, H, n))
     ex, ep = errors(ours, ref)
     print(f"  fixed-step ROS2, h = 1 ms : {t_ours * 1e3:8.1f} ms CPU   "
           f"max error x {ex * 1e6:.3f} um, p {ep / 1e5:.4f} bar")
     chosen = None
     for rtol in (1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 1e-6, 1e-7):  # loosest first
-        sol, t = best_of(3, lambda: solve_held_input(prm, s0, MODE1, sine, H, n, method="LSODA",
-                                                     rtol=rtol))
+        sol, t = best_of(repeats, lambda: solve_held_input(prm, s0, MODE1, sine, H, n,
+                                                           method="LSODA", rtol=rtol))
         lx, lp = errors(sol, ref)
         ok = lx <= ex and lp <= ep
         print(f"  LSODA rtol {rtol:7.0e}         : {t * 1e3:8.1f} ms CPU   "
@@ -102,31 +102,29 @@ def against_lsoda(n: int = 2000) -> None:
 
 
 def baseline_publisher() -> int:
-    """A bare rclpy node: a 1 kHz timer publishing a JointState of the sample's size, stamped now.
-    The baseline for the simulator node: what rclpy and this machine give without the model."""
+    """A bare rclpy node: a 1 kHz timer publishing a JointState of the sample's size, stamped now
+    -- pre-serialized, on the events executor, raised to real time like the loop's nodes. The
+    baseline for the simulator node: what rclpy and this machine give without the model."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException
     from sensor_msgs.msg import JointState
 
-    from hyd_msgs_util import contract
+    from bench_rt import raise_like_the_loop
+    from hyd_msgs_util import cdr, contract
+    from hyd_msgs_util.node_main import init_with_signal_stop, make_executor, spin_until_shutdown
+    from hyd_msgs_util.sample import SAMPLE_CHANNELS
 
-    rclpy.init()
+    init_with_signal_stop()
     node = rclpy.create_node("bench_baseline")
     pub = node.create_publisher(JointState, contract.SAMPLE.name, contract.SAMPLE.qos)
-    names = ["x_c", "p_A", "p_B", "p_L", "alpha", "end_left", "end_right", "x_raw"]
-
-    def tick():
-        msg = JointState()
-        msg.header.stamp = node.get_clock().now().to_msg()
-        msg.name = names
-        msg.position = [0.0] * 8
-        pub.publish(msg)
-    node.create_timer(0.001, tick)
+    zeros = [0.0] * len(SAMPLE_CHANNELS)
+    clock = node.get_clock()
+    node.create_timer(0.001, lambda: pub.publish(
+        cdr.encode_joint_state(clock.now().nanoseconds, SAMPLE_CHANNELS, zeros)))
+    ex = make_executor()
+    ex.add_node(node)
     print("baseline up", flush=True)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    spin_until_shutdown(ex, when_up=lambda: print(raise_like_the_loop(), flush=True))
+    node.destroy_node()
     rclpy.try_shutdown()
     return 0
 
@@ -217,7 +215,8 @@ def node_rate_and_jitter(seconds: float) -> None:
     sim.stop()
     p99_sim = report("simulator", arr, wall)
     print(f"  => simulator / bare rclpy p99 jitter: {p99_sim / p99_base:.2f} "
-          f"(targets: rate within 1 %, p99 < 0.5 ms)")
+          f"(targets: rate within 1 %, p99 < 0.5 ms; both at the loop's real-time settings, "
+          f"the probe at normal priority)")
 
 
 def main() -> int:
@@ -225,19 +224,24 @@ def main() -> int:
     ap.add_argument("--node-seconds", type=float, default=10.0)
     ap.add_argument("--skip-node", action="store_true")
     ap.add_argument("--baseline-publisher", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--short", action="store_true",
+                    help="2 s of model, 0.5 s against LSODA, 2 s of the node: does it work")
     opts = ap.parse_args()
     if opts.baseline_publisher:
         return baseline_publisher()
+    rtf_s, lsoda_n, repeats = (2.0, 500, 1) if opts.short else (20.0, 2000, 3)
+    if opts.short:
+        opts.node_seconds = 2.0
     print(f"hyd-rig plant benchmark  ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores, "
           f"Python {sys.version.split()[0]})")
-    print("1. model real-time factor on one core (CPU time, 20 s of a 6 V 2 Hz sine, 1 kHz):")
-    ws, po = real_time_factor()
+    print(f"1. model real-time factor on one core (CPU time, {rtf_s:g} s of a 6 V 2 Hz sine, 1 kHz):")
+    ws, po = real_time_factor(rtf_s)
     print(f"  plant + sensors : {ws:6.1f} x real time  ({1e6 / ws / 1000:.1f} us per 1 ms step)")
     print(f"  plant alone     : {po:6.1f} x real time  ({1e6 / po / 1000:.1f} us per 1 ms step)"
           f"   (target >= 20)")
-    print("2. against solve_ivp LSODA at equal accuracy (2 s, reference Radau rtol 1e-9; "
-          "CPU time, best of 3):")
-    against_lsoda()
+    print(f"2. against solve_ivp LSODA at equal accuracy ({lsoda_n * H:g} s, reference Radau rtol "
+          f"1e-9; CPU time, best of {repeats}):")
+    against_lsoda(lsoda_n, repeats)
     if not opts.skip_node:
         print(f"3. simulator node, real time at 1 kHz, separate process, {opts.node_seconds:g} s:")
         node_rate_and_jitter(opts.node_seconds)

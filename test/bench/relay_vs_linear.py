@@ -2,14 +2,14 @@
 frequency 2 pi / T_crit and eq. (7.2)'s omega_crit against the phase crossover omega_180 of the
 plant linearised at rest there (with the 1 ms sample-and-hold), and R_crit against 1/|G(j w180)|.
 
-    test/bench/run.sh relay_vs_linear.py [result.yaml] [--plot log/relay_vs_linear.png]
+    test/bench/run.sh relay_vs_linear.py [result.yaml] [--plot log/relay_vs_linear.png] [--short]
 
-Without a result file it runs the sweep on the simulator itself (no ROS, realistic sensors).
+Without a result file it runs the sweep on the simulator itself (no ROS, realistic sensors);
+`--short`: at one position only (does it work).
 """
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
@@ -25,10 +25,12 @@ from hyd_plant_sim.linearisation import linearise, phase_crossover  # noqa: E402
 from hyd_plant_sim.rig_params import default_rig_params  # noqa: E402
 
 
-def sweep_here() -> dict:
+def sweep_here(positions=None) -> dict:
     from test_relay_identification import _run_sweep
     t0 = time.process_time()
-    sweep, *_ = _run_sweep(IdentificationSettings())
+    settings = IdentificationSettings() if positions is None else IdentificationSettings(
+        positions=tuple(positions))
+    sweep, *_ = _run_sweep(settings)
     print(f"(sweep run here: {sweep.rig_time:.1f} s rig time in {time.process_time() - t0:.1f} s CPU)")
     return result_file.to_dict(sweep.s, sweep.results, sweep.fits(), sweep.rig_time, sweep.state,
                                sweep.reason)
@@ -39,8 +41,10 @@ def main() -> int:
     ap.add_argument("result", nargs="?", help="an identification result.yaml")
     ap.add_argument("--plot", default="log/relay_vs_linear.png")
     ap.add_argument("--load", type=float, default=50e5, help="load pressure [Pa]")
+    ap.add_argument("--short", action="store_true", help="the sweep at one position (250 mm)")
     opts = ap.parse_args()
-    data = yaml.safe_load(Path(opts.result).read_text()) if opts.result else sweep_here()
+    data = (yaml.safe_load(Path(opts.result).read_text()) if opts.result
+            else sweep_here([0.25] if opts.short else None))
     prm = default_rig_params()
     rows = []
     print(f"{'x [mm]':>7} {'w180 lin':>9} {'2pi/T':>7} {'dev':>7} {'w_crit 7.2':>10} {'dev':>7} "
