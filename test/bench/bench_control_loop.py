@@ -17,7 +17,7 @@
    (a 'rig' publishes the sample to a 'controller' and a 'selector', the controller answers the
    selector, the selector the rig: 3 publishes and 4 deliveries per period). Both executors
    with the full run, the events executor (the default) with --short.
-`--short` (the default test run): poly-10mm-2s only, 2 s of latency: the script works.
+`--short` (the default test run): poly-10mm-2s only, 1 s of latency: the script works.
 """
 from __future__ import annotations
 
@@ -267,7 +267,7 @@ def run_tracking(names, with_composed: bool) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0, help="latency: seconds per set-up")
-    ap.add_argument("--short", action="store_true", help="poly-10mm-2s, 2 s latency: does it work")
+    ap.add_argument("--short", action="store_true", help="poly-10mm-2s, 1 s latency: does it work")
     ap.add_argument("--skip-tracking", action="store_true")
     ap.add_argument("--skip-latency", action="store_true")
     ap.add_argument("--bare", help=argparse.SUPPRESS)
@@ -285,7 +285,7 @@ def main() -> int:
         print("1. tracking (true position - reference), 50 bar load:")
         run_tracking(names, with_composed=not opts.short)
     if not opts.skip_latency:
-        seconds = 2.0 if opts.short else opts.seconds
+        seconds = 1.0 if opts.short else opts.seconds
         print(f"2. loop latency, real time 1 kHz, {seconds:g} s each, sample -> answer at the probe:")
         run_latency(seconds, ("events",) if opts.short else ("events", "single"))
     return 0

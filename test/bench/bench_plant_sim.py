@@ -225,13 +225,13 @@ def main() -> int:
     ap.add_argument("--skip-node", action="store_true")
     ap.add_argument("--baseline-publisher", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--short", action="store_true",
-                    help="2 s of model, 0.5 s against LSODA, 2 s of the node: does it work")
+                    help="2 s of model, 0.5 s against LSODA, 1 s of the node: does it work")
     opts = ap.parse_args()
     if opts.baseline_publisher:
         return baseline_publisher()
     rtf_s, lsoda_n, repeats = (2.0, 500, 1) if opts.short else (20.0, 2000, 3)
     if opts.short:
-        opts.node_seconds = 2.0
+        opts.node_seconds = 1.0
     print(f"hyd-rig plant benchmark  ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores, "
           f"Python {sys.version.split()[0]})")
     print(f"1. model real-time factor on one core (CPU time, {rtf_s:g} s of a 6 V 2 Hz sine, 1 kHz):")

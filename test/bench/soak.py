@@ -1,20 +1,22 @@
 """Soak: the whole graph in real time at 1 kHz for N minutes (default 10), recorded; figures for
 drops, memory growth and latency. Not part of the default test run:
 
-    test/bench/run.sh soak.py [--minutes 10] [--out log/soak] [--composed]
+    test/bench/run.sh soak.py [--minutes 10] [--out log/soak] [--composed] [--short]
 
 Runs recorder, simulator, selector, reference and backstepping controller (one process each, or
 `--composed`), and the controller's test set over and over under the 50 bar load. Every 5 s the
 resident memory (VmRSS) of each node process is sampled. Afterwards the bag is read back:
-- drops: sample stamps in the bag against one per period over the recorded span, and the
-  recorder's own count of samples missing upstream;
+- drops: sample stamps in the bag (from the sample batches, as the graph records them) against
+  one per period over the recorded span, and the recorder's own count of samples missing upstream;
 - latency: sample stamp -> the pump command's receipt at the recorder (a real subscriber in
-  another process), p50 / p99 / max per minute;
+  another process: the soak records the 1 kHz actuator topic itself for this, one delivery per
+  period more than the graph's own budget), p50 / p99 / max per minute;
 - memory: RSS growth of each node between the end of minute 1 (imports, DDS discovery and
   buffers settled) and the end; growth beyond --rss-bound-mb fails the soak.
 Prints a table, writes soak.json and soak.png (RSS and latency over time) to --out, exits 1 if
-a bound is broken. All-stops (the 50 ms watchdogs trip when this VM stalls a process) are
-counted and reset, as an operator would; they are a figure, not a failure.
+a bound is broken. All-stops are counted and reset, as an operator would; they are a figure,
+not a failure. `--short`: 10 s (the default test run checks that the script works; the RSS
+growth needs minute 1 and is not judged then).
 """
 from __future__ import annotations
 
@@ -39,7 +41,7 @@ from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import ProcessGroup
 
 PERIOD_NS = 1_000_000
-TOPICS = (contract.SAMPLE, contract.PUMP_VOLTAGE, contract.SAFETY_STATE, contract.DIAGNOSTICS)
+TOPICS = (contract.SAMPLE_BATCH, contract.PUMP_VOLTAGE, contract.SAFETY_STATE, contract.DIAGNOSTICS)
 
 
 def rss_mb(pid: int) -> float:
@@ -103,16 +105,17 @@ def drive(session: RigSession, group: ProcessGroup, minutes: float, rss: dict, l
 
 
 def analyse(bag: Path, log) -> dict:
-    from hyd_msgs_util.bag_reader import read
+    from hyd_msgs_util.bag_reader import read, segments_of_stamps
     from hyd_msgs_util.messages import ns_from_time
     log(f"reading {bag} ...")
-    data = read(bag, [t.name for t in TOPICS],
+    data = read(bag, [contract.SAMPLE.name] + [t.name for t in TOPICS],
                 progress=lambda done, total: log(f"  {done}/{total} messages") if done % 400_000 == 0 else None)
     stamps = np.array([ns_from_time(m.header.stamp) for _, m in data.messages[contract.SAMPLE.name]],
                       dtype=np.int64)
-    # the recorded span has no resets (real time): every period one sample
+    # every period one sample, in each stamp segment (a reset restarts the clock off the grid)
     unique = np.unique(stamps)
-    expected = int((unique[-1] - unique[0]) // PERIOD_NS) + 1
+    expected = sum(int((unique[b - 1] - unique[a]) // PERIOD_NS) + 1
+                   for a, b in segments_of_stamps(list(unique), PERIOD_NS))
     pump = data.messages[contract.PUMP_VOLTAGE.name]
     t_recv = np.array([t for t, _ in pump], dtype=np.int64)
     lat = (t_recv - np.array([ns_from_time(m.header.stamp) for _, m in pump], dtype=np.int64)) * 1e-6
@@ -158,9 +161,12 @@ def main(argv=None) -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--out", default="log/soak")
     ap.add_argument("--composed", action="store_true")
+    ap.add_argument("--short", action="store_true", help="10 s: does it work")
     ap.add_argument("--rss-bound-mb", type=float, default=20.0,
                     help="largest accepted RSS growth of a node from minute 1 to the end [MiB]")
     opts = ap.parse_args(argv)
+    if opts.short:
+        opts.minutes = 10.0 / 60.0
     out = Path(opts.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
@@ -171,8 +177,8 @@ def main(argv=None) -> int:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     recorder = {"output_dir": str(out / "bags"), "prefix": "soak",
                 "topics": ",".join(t.name for t in TOPICS), "split.max_duration_s": 60.0}
-    # the simulator publishes no ground truth: nobody here needs it, and a 1 kHz topic less
-    # leaves the two cores to the loop (the soak measures the graph, not an evaluator)
+    # the simulator publishes no ground truth: nobody here needs it (the soak measures the graph,
+    # not an evaluator)
     specs = with_params(graph_nodes(lockstep=False, composed=opts.composed, recorder_params=recorder),
                         ("simulator", "composed"), publish_ground_truth=False)
     log(f"{opts.minutes:g} min, real time, {', '.join(s.executable for s in specs)}; "
@@ -190,7 +196,7 @@ def main(argv=None) -> int:
                 session.wait_for_nodes(["plant_sim", "reference", "backstepping_controller"])
             else:
                 session.wait_for_graph()
-            session.wait_for_recorder([contract.SAMPLE.name, contract.PUMP_VOLTAGE.name])
+            session.wait_for_recorder([contract.SAMPLE_BATCH.name, contract.PUMP_VOLTAGE.name])
             session.prepare_rig(LOAD_PRESSURE)
             counts = drive(session, group, opts.minutes, rss, log)
             rec = next(n for n in group.nodes if n.name == "recorder")

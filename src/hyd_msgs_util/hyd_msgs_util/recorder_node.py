@@ -17,7 +17,7 @@
   metadata; `hyd_bag` says so and reads what it can (bag_reader.py).
 - /diagnostics (1 Hz): per topic received and written, and for the samples (their batches, or
   the sample topic if that alone is recorded) the stamps that did not follow the period (samples
-  lost upstream) or went back (a reset) -- drops are counted, never hidden.
+  lost upstream) or restarted (a reset) -- drops are counted, never hidden.
 """
 from __future__ import annotations
 
@@ -36,6 +36,7 @@ from . import contract, diagnostics, messages
 from .bag_writer import STORAGES, BagWriteError, SplitBagWriter, bag_name
 from .node_main import run_node
 from .rig_errors import StartupError
+from .sample_clock import clock_restarted
 from .ros_params import ParamDef, ParameterBinder
 
 NODE_NAME = "recorder"
@@ -97,7 +98,7 @@ class RecorderNode(Node):
             raise StartupError(str(exc)) from exc
         self._gaps = 0          # sample stamps further apart than one period
         self._missing = 0       # samples those gaps leave out
-        self._backwards = 0     # stamps that went back (resets)
+        self._restarts = 0      # the clock restarted (resets): stamps back or off the grid
         self._last_stamp: Optional[int] = None
         self._error = ""
         for n in names:
@@ -140,9 +141,9 @@ class RecorderNode(Node):
             return
         last = self._last_stamp
         if last is not None:
-            if stamp < last:
-                self._backwards += 1
-            elif stamp - last > self.period_ns and stamp != last:
+            if clock_restarted(last, None, stamp, None, self.period_ns):
+                self._restarts += 1      # a reset: back (lockstep) or off the grid (real time)
+            elif stamp - last > self.period_ns:
                 self._gaps += 1
                 self._missing += (stamp - last) // self.period_ns - 1
         self._last_stamp = stamp
@@ -151,7 +152,7 @@ class RecorderNode(Node):
         c = self.writer.counts
         out: dict[str, Any] = {"bag": str(self.writer.path), "parts": len(self.writer.parts),
                                "sample_gaps": self._gaps, "samples_missing": self._missing,
-                               "sample_stamps_back": self._backwards, "error": self._error}
+                               "sample_clock_restarts": self._restarts, "error": self._error}
         for topic, n in c.items():
             out[f"{topic} received"] = n.received
             out[f"{topic} written"] = n.written
