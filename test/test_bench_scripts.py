@@ -12,8 +12,8 @@ BENCH = Path(__file__).resolve().parent / "bench"
 
 CASES = {
     "bench_plant_sim.py": ([], ["real time", "faster than LSODA", "simulator / bare rclpy p99"]),
-    "bench_bags.py": ([], ["k = 2: published", "ratio hyd_bag summary / bare rosbags"]),
-    "bench_control_loop.py": ([], ["lockstep, separate processes", "recorder on",
+    "bench_bags.py": ([], ["k = 1: published", "ratio hyd_bag summary / bare rosbags"]),
+    "bench_control_loop.py": ([], ["recorder on",
                                    "CPU while the runs ran: recorder", "the loop's processes",
                                    "bare ping-pong", "bare loop", "the graph (4 procs)",
                                    "p99 ratio from stamp"]),

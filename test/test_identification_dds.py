@@ -171,6 +171,9 @@ def test_ziegler_nichols_pid_from_the_result_is_stable_on_the_test_set(rig):
     group, session, out = rig
     if not (out / "full_sweep.yaml").exists():
         pytest.fail("no identification result to tune the PID from: the sweep test did not finish")
+    # the session's view of the safety state, brought up to date: the all-stop test before this
+    # one latched the selector through another node (the probe), and nothing spun this session
+    session._pause(0.5)
     latched = session.safety.get("stopped") == "True"
     for node in group.nodes:
         if node.name.startswith("identification"):

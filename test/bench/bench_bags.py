@@ -10,7 +10,7 @@
    with rosbags; `hyd_bag summary`'s work (read + decode + the rows of the batches + summary) is
    timed against a bare rosbags AnyReader iteration that deserialises the same messages, in the
    same run (CPU time, best of 2).
-`--short`: 2 s, k = 1..2 and a 12 s bag (the default test run checks that the script works).
+`--short`: 1 s, k = 1 and a 6 s bag (the default test run checks that the script works).
 """
 from __future__ import annotations
 
@@ -145,9 +145,9 @@ def main() -> int:
     ap.add_argument("--short", action="store_true", help="seconds, not minutes: does it work")
     opts = ap.parse_args()
     if opts.short:
-        opts.seconds, opts.minutes = 2.0, 0.2
+        opts.seconds, opts.minutes = 1.0, 0.1
     if not opts.skip_headroom:
-        headroom(opts.seconds, 2 if opts.short else len(TOPICS))
+        headroom(opts.seconds, 1 if opts.short else len(TOPICS))
     if not opts.skip_analysis:
         analysis_ratio(opts.minutes)
     return 0

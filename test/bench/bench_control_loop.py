@@ -17,7 +17,7 @@
    (a 'rig' publishes the sample to a 'controller' and a 'selector', the controller answers the
    selector, the selector the rig: 3 publishes and 4 deliveries per period). Both executors
    with the full run, the events executor (the default) with --short.
-`--short` (the default test run): poly-10mm-2s only, 1 s of latency: the script works.
+`--short` (the default test run): poly-10mm-2s in real time only, 1 s of latency: the script works.
 """
 from __future__ import annotations
 
@@ -220,7 +220,7 @@ def run_latency(seconds: float, executors) -> None:
                   f"from arrival {g['arrival_p99'] / f['arrival_p99']:.2f} (goal <= 1.2)")
 
 
-def run_tracking(names, with_composed: bool) -> None:
+def run_tracking(names, full: bool) -> None:
     import rclpy
 
     from hyd_backstepping.experiment import RigSession
@@ -230,10 +230,10 @@ def run_tracking(names, with_composed: bool) -> None:
     from hyd_msgs_util.config_files import config_path
     from hyd_msgs_util.launcher import ProcessGroup, param_args
     trajectories = load_trajectory_file(config_path("trajectories.yaml"))
-    variants = [("lockstep, separate processes", True, False, False),
-                ("real time 1 kHz, separate processes, recorder on", False, False, True)]
-    if with_composed:
-        variants.append(("real time 1 kHz, composed (one process)", False, True, False))
+    variants = [("real time 1 kHz, separate processes, recorder on", False, False, True)]
+    if full:   # (lockstep runs the same code with one flag: the test suite has it, test_control_dds)
+        variants = [("lockstep, separate processes", True, False, False), *variants,
+                    ("real time 1 kHz, composed (one process)", False, True, False)]
     for label, lockstep, composed, record in variants:
         print(f"  {label}:")
         rclpy.init()
@@ -283,7 +283,7 @@ def main() -> int:
     print(f"hyd-rig control loop benchmark ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores)")
     if not opts.skip_tracking:
         print("1. tracking (true position - reference), 50 bar load:")
-        run_tracking(names, with_composed=not opts.short)
+        run_tracking(names, full=not opts.short)
     if not opts.skip_latency:
         seconds = 1.0 if opts.short else opts.seconds
         print(f"2. loop latency, real time 1 kHz, {seconds:g} s each, sample -> answer at the probe:")

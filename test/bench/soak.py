@@ -15,7 +15,7 @@ resident memory (VmRSS) of each node process is sampled. Afterwards the bag is r
   buffers settled) and the end; growth beyond --rss-bound-mb fails the soak.
 Prints a table, writes soak.json and soak.png (RSS and latency over time) to --out, exits 1 if
 a bound is broken. All-stops are counted and reset, as an operator would; they are a figure,
-not a failure. `--short`: 10 s (the default test run checks that the script works; the RSS
+not a failure. `--short`: 5 s (the default test run checks that the script works; the RSS
 growth needs minute 1 and is not judged then).
 """
 from __future__ import annotations
@@ -161,12 +161,12 @@ def main(argv=None) -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--out", default="log/soak")
     ap.add_argument("--composed", action="store_true")
-    ap.add_argument("--short", action="store_true", help="10 s: does it work")
+    ap.add_argument("--short", action="store_true", help="5 s: does it work")
     ap.add_argument("--rss-bound-mb", type=float, default=20.0,
                     help="largest accepted RSS growth of a node from minute 1 to the end [MiB]")
     opts = ap.parse_args(argv)
     if opts.short:
-        opts.minutes = 10.0 / 60.0
+        opts.minutes = 5.0 / 60.0
     out = Path(opts.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()

@@ -6,10 +6,11 @@ Starts the recorder (the run goes into a bag in log/bags/), the simulator, the s
 reference node and the backstepping controller as separate processes,
 runs the controller's test set (config/trajectories.yaml: test_set) from rest at each trajectory's
 start under the 50 bar load, and prints per trajectory the max and RMS position error (true
-position minus reference) and max |u|, with a PNG plot of each run. In real time a run cut by a
-watchdog or sample-timeout all-stop, or with controller faults (the machine stalled the 1 kHz
-processes), is reset and run again, at most `--retries` times, and each is listed in the summary. Stops every process
-it started, also on Ctrl-C or SIGTERM.
+position minus reference) and max |u|, with a PNG plot of each run. Real time at 1 kHz by
+default, as a rig runs (the loop's processes raise themselves to SCHED_FIFO on a core of their
+own, config/realtime.yaml); `--lockstep` for the deterministic figures. `--retries N` (default 0)
+repeats a run cut by a watchdog or sample-timeout all-stop, or one with controller faults, up to
+N times, each listed in the summary. Stops every process it started, also on Ctrl-C or SIGTERM.
 """
 from __future__ import annotations
 
@@ -75,10 +76,9 @@ def start_controller(group: ProcessGroup, lockstep: bool, controller: str,
 
 def _run_with_retries(session: RigSession, traj, retries: int, trips: list):
     """Run `traj`; a run cut by a timing all-stop (a watchdog, the sample timeout), or one with
-    controller faults, is noted in `trips` and run again, up to `retries` times. In real time on
-    a small or busy machine the 1 kHz processes stall now and then past the 50 ms watchdog: the
-    selector stops the rig -- correctly -- and an operator would reset and repeat the run. Any
-    other all-stop, or one too many, ends the job."""
+    controller faults, is noted in `trips` and run again, up to `retries` times (an operator on a
+    rig PC without real-time rights, where the 1 kHz processes can stall past the 50 ms
+    watchdog, may want that). Any other all-stop, or one too many, ends the job."""
     repeated = 0
     while True:
         try:
@@ -107,12 +107,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--quiet", action="store_true", help="do not echo the nodes' output")
     parser.add_argument("--bags", default="log/bags",
                         help="the run is recorded here (hyd_msgs_util recorder); '' = no recording")
-    parser.add_argument("--retries", type=int, default=None,
+    parser.add_argument("--retries", type=int, default=0,
                         help="run a trajectory again after an all-stop by a watchdog or the sample "
-                             "timeout, or after controller faults, up to this often (default: 2 in "
-                             "real time, 0 with --lockstep)")
+                             "timeout, or after controller faults, up to this often (default 0: "
+                             "every run counts)")
     opts = parser.parse_args(argv)
-    retries = opts.retries if opts.retries is not None else (0 if opts.lockstep else 2)
+    retries = opts.retries
     signal.signal(signal.SIGTERM, _interrupt)
 
     trajectories = load_trajectory_file(config_path("trajectories.yaml"))
