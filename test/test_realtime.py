@@ -1,5 +1,6 @@
 """Real-time scheduling of the loop's processes (realtime.py), in processes of their own: raised
-where the OS allows it, refused with the reason -- and running on -- where it does not."""
+where the OS allows it, refused with the reason -- and running on -- where it does not (a probe
+process, and a real selector node over DDS, alone in its domain)."""
 import json
 import os
 import shutil
@@ -7,6 +8,11 @@ import subprocess
 import sys
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+
+from hyd_msgs_util import contract
+from hyd_msgs_util.launcher import find_executable
+from hyd_msgs_util.realtime import scheduling_of, thread_ids
 
 PROBE = r"""
 import json, os, sys, threading, time
@@ -68,6 +74,31 @@ def test_unknown_cpu_is_refused_and_the_rest_still_applies():
     assert r["refused"] == ["CPU affinity [4096]: CPU 4096 is not among the usable CPUs "
                             f"{sorted(os.sched_getaffinity(0))}"]
     assert all(t == [os.SCHED_OTHER, 0] for t in r["threads"])
+
+
+def test_a_loop_node_the_os_refuses_says_so_once_and_runs_on(probe, tmp_path):
+    if shutil.which("setpriv") is None or shutil.which("prlimit") is None:
+        pytest.fail("setpriv and prlimit (util-linux) are needed to take the rights away")
+    exe = find_executable("hyd_io_bridge", "selector")
+    log = tmp_path / "selector.log"
+    # no CAP_SYS_NICE / CAP_IPC_LOCK, rtprio limit 0, memlock 64 KiB: a PC without real-time rights
+    with open(log, "w") as out:
+        proc = subprocess.Popen(["prlimit", "--rtprio=0", "--memlock=65536:65536", "setpriv",
+                                 "--bounding-set=-sys_nice,-ipc_lock", str(exe)],
+                                stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ))
+    try:
+        state = probe.collect(contract.SAFETY_STATE, DiagnosticStatus)
+        probe.spin_until(lambda: state and "refused by the OS" in log.read_text(), 30.0,
+                         "the selector up and its refusal in the log")
+        probe.spin_for(2.0)
+        text = log.read_text()
+        assert text.count("real-time scheduling refused by the OS") == 1, text
+        assert "SCHED_FIFO priority 50: Operation not permitted" in text and "mlockall" in text
+        assert proc.poll() is None   # runs on
+        assert all(scheduling_of(t) == (os.SCHED_OTHER, 0) for t in thread_ids(proc.pid))
+    finally:
+        proc.send_signal(2)
+        assert proc.wait(10) == 0
 
 
 def test_priority_out_of_range_is_a_programming_error():

@@ -1,20 +1,16 @@
 """The real-time graph over real DDS: the per-period budget (only the loop at 1 kHz, everything
 else in 50 Hz batches; the reference node and the recorder read no loop topic) and the scheduling
-(the loop's processes at SCHED_FIFO on one core with locked memory once up, the observers not;
-a node the OS refuses says so once and runs on)."""
+(the loop's processes at SCHED_FIFO on one core with locked memory once up, the observers not).
+A node the OS refuses: test_realtime.py."""
 import os
-import shutil
-import subprocess
 import time
 
 import pytest
-from diagnostic_msgs.msg import DiagnosticStatus
 
 from fault_graph import running_graph
 from hyd_backstepping.graph_spec import graph_nodes
 from hyd_msgs_util import contract
 from hyd_msgs_util.config_files import config_path, read_parameter_file
-from hyd_msgs_util.launcher import find_executable
 from hyd_msgs_util.realtime import cpus_of, locked_bytes, scheduling_of, thread_ids
 
 RT = read_parameter_file(config_path("realtime.yaml"), "any")
@@ -103,28 +99,3 @@ def test_the_loop_runs_at_fifo_on_one_core_and_the_observers_do_not(graph):
         assert all(scheduling_of(t) == (os.SCHED_OTHER, 0) for t in tids), exe
         assert sorted(os.sched_getaffinity(proc.proc.pid)) == everything, exe
         assert locked_bytes(proc.proc.pid) == 0, exe
-
-
-def test_a_loop_node_the_os_refuses_says_so_once_and_runs_on(probe, tmp_path):
-    if shutil.which("setpriv") is None or shutil.which("prlimit") is None:
-        pytest.fail("setpriv and prlimit (util-linux) are needed to take the rights away")
-    exe = find_executable("hyd_io_bridge", "selector")
-    log = tmp_path / "selector.log"
-    # no CAP_SYS_NICE / CAP_IPC_LOCK, rtprio limit 0, memlock 64 KiB: a PC without real-time rights
-    with open(log, "w") as out:
-        proc = subprocess.Popen(["prlimit", "--rtprio=0", "--memlock=65536:65536", "setpriv",
-                                 "--bounding-set=-sys_nice,-ipc_lock", str(exe)],
-                                stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ))
-    try:
-        state = probe.collect(contract.SAFETY_STATE, DiagnosticStatus)
-        probe.spin_until(lambda: state and "refused by the OS" in log.read_text(), 30.0,
-                         "the selector up and its refusal in the log")
-        probe.spin_for(2.0)
-        text = log.read_text()
-        assert text.count("real-time scheduling refused by the OS") == 1, text
-        assert "SCHED_FIFO priority 50: Operation not permitted" in text and "mlockall" in text
-        assert proc.poll() is None   # runs on
-        assert all(scheduling_of(t) == (os.SCHED_OTHER, 0) for t in thread_ids(proc.pid))
-    finally:
-        proc.send_signal(2)
-        assert proc.wait(10) == 0

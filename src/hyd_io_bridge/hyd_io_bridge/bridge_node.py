@@ -50,7 +50,7 @@ from hyd_msgs_util.loop_params import REALTIME_CONFIG, REALTIME_DEFS
 from hyd_msgs_util.rig_errors import StartupError
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
 from hyd_msgs_util.sample import OPTIONAL_CHANNELS, SAMPLE_CHANNELS, MeasuredSample
-from hyd_msgs_util.series_publisher import SeriesPublisher
+from hyd_msgs_util.series_publisher import ClockPublisher, SeriesPublisher
 from hyd_msgs_util.valve_modes import ALL_STOP_MODE, default_mode_table
 
 from .modbus_params import io_param_defs
@@ -131,6 +131,8 @@ class BridgeNode(Node):
         self.pub_sample = self.create_publisher(JointState, contract.SAMPLE.name, contract.SAMPLE.qos)
         names = [c for c in SAMPLE_CHANNELS if self.rmap.has_p_b or c not in OPTIONAL_CHANNELS]
         self.sample_batch = SeriesPublisher(self, contract.SAMPLE_BATCH, names, self.period_ns)
+        # lockstep: the simulated time comes with the samples, from this node (ClockPublisher)
+        self.clock_pub = ClockPublisher(self) if self.lockstep else None
         self._anchor: Optional[tuple[int, int]] = None  # real time: (step, stamp [ns]) of the grid
         self.pub_stop = self.create_publisher(String, contract.ALL_STOP_REQUEST.name,
                                               contract.ALL_STOP_REQUEST.qos)
@@ -282,6 +284,8 @@ class BridgeNode(Node):
         s = MeasuredSample(stamp_ns=stamp_ns, x=inp.x_raw - self.offset, p_a=inp.p_a, p_b=inp.p_b,
                            p_l=inp.p_l, alpha=inp.alpha, end_left=inp.end_left,
                            end_right=inp.end_right, x_raw=inp.x_raw)
+        if self.clock_pub is not None:
+            self.clock_pub.tick(s.stamp_ns)
         self.pub_sample.publish(messages.sample_bytes(s))
         self.sample_batch.add(s.stamp_ns, s.values())
         self._stats["samples"] += 1

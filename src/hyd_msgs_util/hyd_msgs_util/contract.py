@@ -112,7 +112,7 @@ GROUND_TRUTH = Topic("/hyd/sim/ground_truth", "trajectory_msgs/msg/JointTrajecto
                      "simulator only")
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", SENSOR_QOS,
               "clock: simulated time (lockstep mode), every 20 ms of it and at a reset",
-              "simulator (lockstep)")
+              "simulator or I/O bridge (lockstep): the sender of the samples")
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", COMMAND_QOS,
                     "status[]: one entry per node, 1 Hz", "every node")
 

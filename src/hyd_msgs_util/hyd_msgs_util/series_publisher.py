@@ -12,11 +12,12 @@ import time
 from typing import Sequence
 
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
 from . import messages
 from .batching import Batcher, batch_size
-from .contract import BATCH_INTERVAL_S, Topic
+from .contract import BATCH_INTERVAL_S, CLOCK, Topic
 
 
 class SeriesPublisher:
@@ -54,3 +55,25 @@ class SeriesPublisher:
             return  # shutting down (a signal): the publisher is going away
         self._pub.publish(messages.series_bytes(self.names, rows))
         self.published += 1
+
+
+class ClockPublisher:
+    """Lockstep: simulated time on /clock, from the node that sends the samples -- every
+    contract.BATCH_INTERVAL_S of it and at once when the sample clock goes back (a reset), not
+    every period: the watchdogs that read it act on tens of milliseconds. The samples' sender is
+    the clock's sender so that a node never has the one without the other (a restarted virtual rig
+    behind the I/O bridge is a new DDS participant: its own /clock reached the controller only
+    after discovery, ~2 s later, and the controller judged the bridge's new samples stale
+    against the old time)."""
+
+    def __init__(self, node: Node):
+        self._pub = node.create_publisher(Clock, CLOCK.name, CLOCK.qos)
+        self._every_ns = int(round(BATCH_INTERVAL_S * 1e9))
+        self._sent: int | None = None
+
+    def tick(self, stamp_ns: int) -> None:
+        """The simulated time is now `stamp_ns` (a sample of that stamp goes out)."""
+        last = self._sent
+        if last is None or stamp_ns < last or stamp_ns - last >= self._every_ns:
+            self._pub.publish(Clock(clock=messages.time_from_ns(stamp_ns)))
+            self._sent = stamp_ns

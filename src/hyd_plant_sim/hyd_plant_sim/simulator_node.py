@@ -23,7 +23,6 @@ from typing import Any, Mapping
 
 from rclpy.clock import Clock as SteadyClock, ClockType
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import UInt8MultiArray
 from std_srvs.srv import Trigger
@@ -33,7 +32,7 @@ from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.node_main import run_node
 from hyd_msgs_util.loop_params import REALTIME_CONFIG, REALTIME_DEFS
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
-from hyd_msgs_util.series_publisher import SeriesPublisher
+from hyd_msgs_util.series_publisher import ClockPublisher, SeriesPublisher
 from hyd_msgs_util.units import PA_PER_BAR
 from hyd_msgs_util.valve_mode_params import valve_mode_param_defs
 from hyd_msgs_util.valve_modes import (N_VALVES, ValveModeError, table_from_parameters,
@@ -134,10 +133,9 @@ class SimulatorNode(Node):
                              if dds_io else None)
         self.truth_batch = (SeriesPublisher(self, contract.GROUND_TRUTH, STATE_NAMES, self.period_ns)
                             if v["publish_ground_truth"] else None)
-        self.pub_clock = (self.create_publisher(Clock, contract.CLOCK.name, contract.CLOCK.qos)
-                          if self.lockstep_mode else None)
-        self._clock_sent: int | None = None  # stamp of the last /clock [ns]
-        self._clock_every_ns = int(round(contract.BATCH_INTERVAL_S * 1e9))
+        # lockstep: simulated time from the node that sends the samples (the virtual rig's go
+        # out through the I/O bridge, which sends its /clock)
+        self.pub_clock = ClockPublisher(self) if self.lockstep_mode and dds_io else None
         self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS.name,
                                               contract.DIAGNOSTICS.qos)
         if dds_io:
@@ -280,10 +278,7 @@ class SimulatorNode(Node):
         if not self.context.ok():
             return  # shutting down (a signal): publishers are going away
         if self.pub_clock is not None:
-            last = self._clock_sent
-            if last is None or sample.stamp_ns < last or sample.stamp_ns - last >= self._clock_every_ns:
-                self.pub_clock.publish(Clock(clock=messages.time_from_ns(sample.stamp_ns)))
-                self._clock_sent = sample.stamp_ns
+            self.pub_clock.tick(sample.stamp_ns)
         if self.pub_sample is not None:
             self.pub_sample.publish(messages.sample_bytes(sample))
             self.sample_batch.add(sample.stamp_ns, sample.values())
