@@ -18,13 +18,6 @@ CONTROLLERS = {"backstepping": "controller", "pid": "pid_controller",
 /hyd/control/pump_voltage)."""
 
 
-LOCKSTEP_LOOP_PARAMS = {"realtime.cpu_affinity": [-1, -2]}
-"""Lockstep has no real time to keep, only throughput: its loop runs as fast as it can, and there
-its processes on two cores (where the machine has them) are faster than on one -- each one's
-work after it has sent overlaps the next one's (measured here: 10 s of rig time in 5.8 s against
-8.2 s). In real time the loop keeps one core (config/realtime.yaml)."""
-
-
 class GraphError(ValueError):
     """A graph variant that cannot be built (unknown controller, impossible combination)."""
 
@@ -67,13 +60,12 @@ def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: boo
                               ("--lockstep",) if lockstep else ()))
         return nodes
     sim_time = {"use_sim_time": lockstep}
-    loop = LOCKSTEP_LOOP_PARAMS if lockstep else {}
     if virtual_rig:
-        nodes.append(NodeSpec("hyd_io_bridge", "virtual_rig", {"lockstep": lockstep, **loop}))
-        nodes.append(NodeSpec("hyd_io_bridge", "io_bridge", {"lockstep": lockstep, **loop}))
+        nodes.append(NodeSpec("hyd_io_bridge", "virtual_rig", {"lockstep": lockstep}))
+        nodes.append(NodeSpec("hyd_io_bridge", "io_bridge", {"lockstep": lockstep}))
     else:
-        nodes.append(NodeSpec("hyd_plant_sim", "simulator", {"lockstep": lockstep, **loop}))
-    nodes.append(NodeSpec("hyd_io_bridge", "selector", {**sim_time, **loop}))
+        nodes.append(NodeSpec("hyd_plant_sim", "simulator", {"lockstep": lockstep}))
+    nodes.append(NodeSpec("hyd_io_bridge", "selector", sim_time))
     if controller != "identification":
         nodes.append(NodeSpec("hyd_backstepping", "reference", sim_time))
     nodes.append(controller_spec(lockstep, controller, controller_params))
@@ -85,9 +77,8 @@ def controller_spec(lockstep: bool, controller: str = "backstepping",
     """One controller node (a key of CONTROLLERS) with `params` overriding its defaults."""
     if controller not in CONTROLLERS:
         raise GraphError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
-    loop = LOCKSTEP_LOOP_PARAMS if lockstep else {}
     return NodeSpec("hyd_backstepping", CONTROLLERS[controller],
-                    {"use_sim_time": lockstep, **loop, **(params or {})})
+                    {"use_sim_time": lockstep, **(params or {})})
 
 
 def with_params(specs: list[NodeSpec], executables: tuple[str, ...], **params: Any) -> list[NodeSpec]:

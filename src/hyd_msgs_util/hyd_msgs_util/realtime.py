@@ -97,15 +97,15 @@ def set_fifo(priority: int, pid: int = 0) -> tuple[int, Optional[str]]:
 
 def cpus_of(affinity: Sequence[int]) -> list[int]:
     """The CPUs `affinity` names among those this process may use: non-negative entries are CPU
-    numbers, negative ones count from the last usable CPU (-1: the last; those beyond the first
-    are left out: [-1, -2] is one CPU on a 1-core machine). ValueError for a CPU number that is
-    not there."""
+    numbers, negative ones count from the last usable CPU (-1: the last). ValueError for a CPU
+    that is not there."""
     usable = sorted(os.sched_getaffinity(0))
     out = set()
     for c in affinity:
         if c < 0:
-            if -c <= len(usable):
-                out.add(usable[c])
+            if -c > len(usable):
+                raise ValueError(f"CPU {c}: this machine has only {len(usable)} usable CPUs")
+            out.add(usable[c])
         elif c in usable:
             out.add(c)
         else:
