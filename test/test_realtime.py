@@ -69,11 +69,20 @@ def test_refused_by_the_os_says_why_and_runs_on():
     assert "mlockall" in text and "memlock limit 65536 bytes" in text
 
 
+@pytest.mark.skipif(not _privileged(), reason="needs SCHED_FIFO (root or an rtprio limit)")
 def test_unknown_cpu_is_refused_and_the_rest_still_applies():
-    r = _probe(0, 0, 4096)
+    r = _probe(12, 0, 4096)
     assert r["refused"] == ["CPU affinity [4096]: CPU 4096 is not among the usable CPUs "
                             f"{sorted(os.sched_getaffinity(0))}"]
+    assert all(t == [os.SCHED_FIFO, 12] for t in r["threads"])
+    assert all(a == sorted(os.sched_getaffinity(0)) for a in r["affinity"])
+
+
+def test_priority_0_leaves_scheduling_and_cpus_to_the_os():
+    r = _probe(0, 0, -1)     # (lockstep graphs: no real time to keep)
+    assert not r["refused"] and not r["done"]
     assert all(t == [os.SCHED_OTHER, 0] for t in r["threads"])
+    assert all(a == sorted(os.sched_getaffinity(0)) for a in r["affinity"])
 
 
 def test_a_loop_node_the_os_refuses_says_so_once_and_runs_on(probe, tmp_path):

@@ -21,7 +21,7 @@ RATE_DEF = ParamDef("rate_hz", "control rate (= sample rate)", "Hz", 10.0, 10000
 
 REALTIME_DEFS = (
     ParamDef(PRIORITY, "SCHED_FIFO priority of this loop process once it is up (0: normal "
-             "scheduling)", "", 0, MAX_PRIORITY, read_only=True, kind=int),
+             "scheduling, on any CPU)", "", 0, MAX_PRIORITY, read_only=True, kind=int),
     ParamDef(LOCK_MEMORY, "lock the process's memory (mlockall) once it is up", read_only=True,
              kind=bool),
     ParamDef(CPU_AFFINITY, "CPUs this loop process runs on once it is up (negative: counted from "

@@ -158,14 +158,14 @@ def locked_bytes(pid: int = 0) -> int:
 
 
 def raise_to_realtime(priority: int, lock: bool, affinity: Sequence[int] = ()) -> RealtimeReport:
-    """Pin this process (all its threads) to the CPUs of `affinity` (cpus_of; empty: leave it),
-    raise it to SCHED_FIFO `priority` (0: leave it) and lock its memory if `lock`; freeze the
-    garbage collector's start-up objects. Never raises for what the OS refuses: the report says
-    it."""
+    """Raise this process (all its threads) to SCHED_FIFO `priority` on the CPUs of `affinity`
+    (cpus_of; empty: any) -- priority 0 leaves the scheduling, and the CPUs, to the OS -- and lock
+    its memory if `lock`; freeze the garbage collector's start-up objects. Never raises for what
+    the OS refuses: the report says it."""
     if not 0 <= priority <= MAX_PRIORITY:
         raise ValueError(f"thread priority must be 0..{MAX_PRIORITY}, got {priority}")
     done, refused = [], []
-    if affinity:
+    if affinity and priority:
         try:
             cpus = cpus_of(affinity)
             problem = set_affinity(cpus)
