@@ -1,1 +1,3 @@
 """hyd_io_bridge."""
+
+import hyd_msgs_util  # noqa: F401,E402 -- first: one BLAS thread per library (see there)
