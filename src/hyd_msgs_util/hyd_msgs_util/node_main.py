@@ -13,6 +13,10 @@ about half the CPU of the SingleThreadedExecutor and keeps a 1 kHz timer closer 
 blocking spin() ignores SIGINT and SIGTERM, so every node spins with spin_once(0.1) in a loop
 that checks rclpy.ok() -- that stops cleanly on both signals with either executor.
 MultiThreadedExecutor is not offered: it ran a 1 kHz timer at 10 Hz and 100 % CPU here.
+
+Real time: a node that declares the loop's `realtime.*` parameters (loop_params) is raised to
+SCHED_FIFO on its CPU with locked memory (realtime.py) UP_AFTER_S after it is up; the outcome is
+logged once (a refusal by the OS as a warning) and the node runs on either way.
 """
 from __future__ import annotations
 
