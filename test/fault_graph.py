@@ -81,9 +81,14 @@ def run_short(g: Graph, name="poly-10mm-2s"):
 
 
 def loop_runs_again(g: Graph) -> str:
-    """Real time: reset, mode 1, and the controller's commands drive the pump for 1.5 s without
-    a trip."""
+    """Real time: once the controller has samples and references again (no fault in its report:
+    a restarted process is a new DDS participant, and the others discover it one by one -- the
+    controller may get the new samples a while before the reference node does, and answers 0 V
+    meanwhile), reset, mode 1, and the controller's commands drive the pump for 1.5 s without a
+    trip."""
     s = g.session
+    s.spin_until(lambda: g.diag.get("backstepping_controller", {}).get("fault") == "", 30.0,
+                 "the controller with samples and references, no fault")
     s.ensure_running()
     n = len(g.pump)
     s._pause(1.5)

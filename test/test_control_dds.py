@@ -21,10 +21,11 @@ from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import ProcessGroup
 
 TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
-# The 20 s polynomial (40 s of the 10-minute budget) runs with HYD_TEST_FULL=1; it runs ROS-free
-# in test_backstepping_core and over DDS in `run_main.sh --lockstep`.
+# The 20 s polynomial and the 15 s sine run with HYD_TEST_FULL=1 (the 8-minute budget); they run
+# ROS-free in test_backstepping_core and over DDS in the main job (`run_main.sh`, real time, and
+# `--lockstep`).
 TEST_SET = [n for n in load_yaml(config_path("trajectories.yaml"))["test_set"]
-            if FULL_RUN or n != "poly-100mm-20s"]
+            if FULL_RUN or n not in ("poly-100mm-20s", "sine-5mm-0.2Hz")]
 REQUIREMENT = 100e-6
 
 

@@ -17,7 +17,8 @@
    (a 'rig' publishes the sample to a 'controller' and a 'selector', the controller answers the
    selector, the selector the rig: 3 publishes and 4 deliveries per period). Both executors
    with the full run, the events executor (the default) with --short.
-`--short` (the default test run): poly-10mm-2s in real time only, 1 s of latency: the script works.
+`--short` (the default test run): poly-10mm-2s in real time only, 1 s of latency against the bare
+loop only: the script works.
 """
 from __future__ import annotations
 
@@ -201,12 +202,12 @@ def graph_setup(seconds: float, env) -> tuple[dict, dict]:
     return fig, shares
 
 
-def run_latency(seconds: float, executors) -> None:
+def run_latency(seconds: float, executors, full: bool) -> None:
     for executor in executors:
         env = dict(os.environ, HYD_RIG_EXECUTOR=executor)
-        rows = [("bare ping-pong (2 procs)", *bare_setup(("ping", "pong"), seconds, env)),
-                ("bare loop (3 procs)", *bare_setup(("ping", "controller", "selector"), seconds, env)),
-                ("the graph (4 procs)", *graph_setup(seconds, env))]
+        rows = [("bare ping-pong (2 procs)", *bare_setup(("ping", "pong"), seconds, env))] if full else []
+        rows += [("bare loop (3 procs)", *bare_setup(("ping", "controller", "selector"), seconds, env)),
+                 ("the graph (4 procs)", *graph_setup(seconds, env))]
         print(f"  executor {executor}:")
         for label, f, shares in rows:
             print(f"    {label:<25} from stamp p50 {f['stamp_p50']:.3f} p99 {f['stamp_p99']:.3f} ms; "
@@ -214,8 +215,8 @@ def run_latency(seconds: float, executors) -> None:
                   f"unanswered {f['unanswered']} of {f['n']} ({100.0 * f['unanswered'] / max(f['n'], 1):.2f} %)"
                   + ("  ALL-STOP during the run" if f.get("all_stop") else ""))
             print(f"      CPU: {shares_line(shares)}")
-        g = rows[2][1]
-        for label, f, _ in rows[:2]:
+        g = rows[-1][1]
+        for label, f, _ in rows[:-1]:
             print(f"    => graph / {label}: p99 ratio from stamp {g['stamp_p99'] / f['stamp_p99']:.2f}, "
                   f"from arrival {g['arrival_p99'] / f['arrival_p99']:.2f} (goal <= 1.2)")
 
@@ -287,7 +288,7 @@ def main() -> int:
     if not opts.skip_latency:
         seconds = 1.0 if opts.short else opts.seconds
         print(f"2. loop latency, real time 1 kHz, {seconds:g} s each, sample -> answer at the probe:")
-        run_latency(seconds, ("events",) if opts.short else ("events", "single"))
+        run_latency(seconds, ("events",) if opts.short else ("events", "single"), not opts.short)
     return 0
 
 

@@ -142,7 +142,7 @@ def sleep_loop_jitter(seconds: float) -> np.ndarray:
     return np.abs(np.diff(t) - 0.001) * 1e3
 
 
-def receive(seconds: float) -> tuple[np.ndarray, float]:
+def receive(seconds: float, warm_up: float = 2.0) -> tuple[np.ndarray, float]:
     """(receipt time, stamp) [ns] of every sample on the sample topic for `seconds`, and the wall time."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -164,7 +164,7 @@ def receive(seconds: float) -> tuple[np.ndarray, float]:
     node.create_subscription(JointState, contract.SAMPLE.name, on_sample, qos)
     ex = SingleThreadedExecutor()
     ex.add_node(node)
-    end = time.monotonic() + 2.0  # warm-up: discovery and the first samples
+    end = time.monotonic() + warm_up  # discovery and the first samples
     while time.monotonic() < end:
         ex.spin_once(timeout_sec=0.01)
     recv.clear()
@@ -202,7 +202,7 @@ def node_rate_and_jitter(seconds: float) -> None:
     base = subprocess.Popen([sys.executable, __file__, "--baseline-publisher"], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(1.0)
-    arr, wall = receive(seconds)
+    arr, wall = receive(seconds, warm_up=min(2.0, seconds))
     base.send_signal(2)
     base.wait(10)
     p99_base = report("bare rclpy", arr, wall)
@@ -211,7 +211,7 @@ def node_rate_and_jitter(seconds: float) -> None:
     if not sim.wait_for_output("simulated rig up", 20):
         print(sim.output())
         raise SystemExit("simulator did not start")
-    arr, wall = receive(seconds)
+    arr, wall = receive(seconds, warm_up=min(2.0, seconds))
     sim.stop()
     p99_sim = report("simulator", arr, wall)
     print(f"  => simulator / bare rclpy p99 jitter: {p99_sim / p99_base:.2f} "
