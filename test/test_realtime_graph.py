@@ -83,9 +83,12 @@ def test_everything_but_the_loop_travels_at_50_hz_or_less(graph):
 
 
 def test_the_loop_runs_at_fifo_on_one_core_and_the_observers_do_not(graph):
-    cpu = cpus_of(RT["realtime.cpu_affinity"])
     everything = sorted(os.sched_getaffinity(0))
-    for exe in LOOP:
+    cores = {}
+    for exe, node in LOOP.items():
+        # config/realtime.yaml: the rig's side on a core, the control chain on another
+        cpu = cpus_of(read_parameter_file(config_path("realtime.yaml"), node)["realtime.cpu_affinity"])
+        cores[exe] = cpu
         proc = graph.node(exe)
         tids = thread_ids(proc.proc.pid)
         assert tids and all(scheduling_of(t) == (os.SCHED_FIFO, RT["realtime.thread_priority"])
@@ -93,6 +96,8 @@ def test_the_loop_runs_at_fifo_on_one_core_and_the_observers_do_not(graph):
         assert all(sorted(os.sched_getaffinity(t)) == cpu for t in tids), exe
         assert locked_bytes(proc.proc.pid) > 10 << 20, exe
         assert proc.output().count("real time: on CPU") == 1, proc.output()[-2000:]
+    assert cores["selector"] == cores["controller"]
+    assert len(everything) == 1 or cores["simulator"] != cores["controller"]
     for exe in OBSERVERS:
         proc = graph.node(exe)
         tids = thread_ids(proc.proc.pid)

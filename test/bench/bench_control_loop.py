@@ -77,7 +77,9 @@ def bare(role: str) -> int:
             cdr.decode_joint_state(d)[0], pump, (1.0,))), contract.CONTROL_COMMAND.qos)
     ex = make_executor()
     ex.add_node(node)
-    spin_until_shutdown(ex, when_up=raise_like_the_loop)
+    # each on its loop node's core: the rig's (ping) on its own, the chain's on the other
+    as_node = {"ping": "plant_sim", "selector": "selector"}.get(role, "backstepping_controller")
+    spin_until_shutdown(ex, when_up=lambda: raise_like_the_loop(as_node))
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

@@ -123,7 +123,7 @@ def baseline_publisher() -> int:
     ex = make_executor()
     ex.add_node(node)
     print("baseline up", flush=True)
-    spin_until_shutdown(ex, when_up=lambda: print(raise_like_the_loop(), flush=True))
+    spin_until_shutdown(ex, when_up=lambda: print(raise_like_the_loop("plant_sim"), flush=True))
     node.destroy_node()
     rclpy.try_shutdown()
     return 0

@@ -13,22 +13,23 @@ from hyd_msgs_util.realtime import cpus_of, raise_to_realtime
 _HZ = os.sysconf("SC_CLK_TCK")
 
 
-def loop_settings() -> tuple[int, bool, list[int]]:
-    """(priority, lock memory, CPU affinity) of the loop's nodes (config/realtime.yaml)."""
-    v = read_parameter_file(config_path("realtime.yaml"), "bench")
+def loop_settings(node: str = "") -> tuple[int, bool, list[int]]:
+    """(priority, lock memory, CPU affinity) of the loop's node `node` (config/realtime.yaml; ''
+    = the loop's default)."""
+    v = read_parameter_file(config_path("realtime.yaml"), node or "bench")
     return int(v[PRIORITY]), bool(v[LOCK_MEMORY]), [int(c) for c in v[CPU_AFFINITY]]
 
 
-def raise_like_the_loop() -> str:
-    """This process scheduled as a loop node; the report's text."""
-    return raise_to_realtime(*loop_settings()).text()
+def raise_like_the_loop(node: str = "") -> str:
+    """This process scheduled as the loop's node `node` (plant_sim, selector, ...); the report."""
+    return raise_to_realtime(*loop_settings(node)).text()
 
 
 def raise_beside_the_loop() -> str:
     """This process at the loop's priority but on the CPUs the loop leaves free (a measuring
     probe: it must not take the loop's core, nor wait behind ordinary processes)."""
     prio, _, affinity = loop_settings()
-    loop = set(cpus_of(affinity))
+    loop = set(cpus_of(affinity))   # the control chain's core (the rig's side has the other)
     others = [c for c in sorted(os.sched_getaffinity(0)) if c not in loop] or sorted(loop)
     return raise_to_realtime(prio, False, others).text()
 

@@ -45,6 +45,8 @@ from .simulator import InitialConditions, RigSimulator
 from .sensors import SensorConfig
 
 NODE_NAME = "plant_sim"
+PHASE_TICKS = 20
+"""Real time: ticks watched after start or reset to find the timer's phase (20 ms)."""
 MAX_CATCH_UP = 1000
 """Real time: at most this many periods (1 s) are caught up in one late timer callback; a longer
 stall (the process was suspended) slips the stamps instead, and the gap shows."""
@@ -155,6 +157,7 @@ class SimulatorNode(Node):
         self._slipped = 0
         self._catch_ups = 0
         self._rephase = not self.lockstep_mode
+        self._phase_ticks: list[int] = []   # tick times while the timer's phase is found [ns]
         if self.lockstep_mode:
             if dds_io:
                 self.create_timer(v["lockstep_resend_s"] / 2.0, self._resend_if_unanswered)
@@ -249,12 +252,23 @@ class SimulatorNode(Node):
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
         if self._rephase:
-            # First tick after start or reset: put the sampling instants a quarter period before
-            # the ticks (the tick's own time; Timer.time_until_next_call() does not follow the
-            # schedule under the EventsExecutor) and send the current sample with that stamp --
-            # so consumers see one clock, not a reset stamp and then a second change of phase.
-            self._publish(self.sim.restamp(now - self.period_ns // 4))
-            self._rephase = False
+            # After start or reset: find the timer's phase before the first sample goes out. A
+            # tick comes at its scheduled time plus some lateness, never before it; the most
+            # punctual of PHASE_TICKS ticks shows the schedule. (Taken from the first tick alone,
+            # its lateness went into the grid: seen, 0.65 ms late -> every later tick looked
+            # 0.9 periods late, and 3 % of them stepped twice.) The sampling instants go a
+            # quarter period before the scheduled ticks, and the current sample is sent with
+            # that stamp -- so consumers see one clock, not a reset stamp and then a second
+            # change of phase. (Timer.time_until_next_call() does not follow the schedule under
+            # the EventsExecutor.)
+            self._phase_ticks.append(now)
+            if len(self._phase_ticks) < PHASE_TICKS:
+                return
+            t0 = self._phase_ticks[0]
+            early = min(t - t0 - i * self.period_ns for i, t in enumerate(self._phase_ticks))
+            scheduled = t0 + early + (len(self._phase_ticks) - 1) * self.period_ns
+            self._publish(self.sim.restamp(scheduled - self.period_ns // 4))
+            self._rephase, self._phase_ticks = False, []
             return
         # Keep the plant locked to the wall clock: step every period that is due (a late timer
         # callback catches up), up to MAX_CATCH_UP; beyond that, slip and let the gap show.
@@ -297,7 +311,8 @@ class SimulatorNode(Node):
         if self.lockstep_mode:
             self._publish(self.sim.last_sample)  # restarts the loop
         else:
-            self._rephase = True  # the next tick sends the reset state on the timer's phase
+            self._rephase = True  # the reset state goes out on the timer's phase (_tick)
+            self._phase_ticks = []
         response.success = True
         response.message = (f"reset to x = {self.sim.initial.x:.4f} m, p_L = "
                             f"{self.sim.initial.p_l / PA_PER_BAR:.2f} bar, {self.sim.describe_mode()}")
