@@ -188,3 +188,21 @@ def test_reference_buffer_ignores_the_old_streams_late_points_after_a_restart():
     # a new stream while nothing restarted (the reference node saw a restart first) drops the rest
     refs.add(s0 + 50 * ms + 1, new)
     assert refs.newest() == s0 + 50 * ms + 1 and refs.exact(s0) is None
+
+
+def test_reference_buffer_waits_for_a_new_stream_a_bounded_time():
+    """A reference node that saw no restart (whatever the cause) must not leave the loop without
+    references for good: after 0.5 s of the restarted clock its points count again."""
+    from hyd_backstepping.tracking import ReferenceBuffer
+    ms = 1_000_000
+    refs = ReferenceBuffer(ms)
+    for j in range(0, 300):
+        refs.add(j * ms, (0.25, 0.0, 0.0, 0.0))
+    refs.restart_clock(0, 1000 * ms, refs.seq)
+    assert refs.awaiting_stream
+    assert not refs.give_up_waiting(500 * ms, 500 * ms)
+    refs.add(300 * ms, (0.25, 0.0, 0.0, 0.0))
+    assert refs.newest() is None                   # still the old stream's
+    assert refs.give_up_waiting(501 * ms, 500 * ms) and not refs.give_up_waiting(502 * ms, 500 * ms)
+    refs.add(301 * ms, (0.25, 0.0, 0.0, 0.0))
+    assert refs.exact(301 * ms) == (0.25, 0.0, 0.0, 0.0)

@@ -49,6 +49,9 @@ REFERENCE_WAIT_WALL_S = 0.3
 the selector's wall watchdog, so a missing reference ends in this node's 0 V, not in an all-stop."""
 RESTART_HORIZON_NS = 1_000_000_000
 """After a clock restart, references up to this far ahead of the new clock are kept."""
+AWAIT_STREAM_NS = 500_000_000
+"""After a clock restart, the reference node's new stream is awaited this long (of the new
+clock) at most; then its points count again whatever stream they continue (ReferenceBuffer)."""
 CONFIG_FILES = ("rig_model.yaml", LOOP_CONFIG, REALTIME_CONFIG, "controller.yaml")
 
 _GAIN_DOC = {
@@ -238,6 +241,10 @@ class ControllerNode(Node):
         self._last_stamp = s.stamp_ns
         self._last_sample = s
         self._refs_seq = self.refs.seq
+        if self.refs.give_up_waiting(s.stamp_ns, AWAIT_STREAM_NS):
+            self.get_logger().warning(
+                f"the reference node began no new stream {AWAIT_STREAM_NS * 1e-6:.0f} ms after the "
+                f"clock restarted ({self.refs.ignored} points ignored): its points count again")
         age = self.get_clock().now().nanoseconds - s.stamp_ns
         if age > self.params["stale_after_s"] * 1e9:
             self._safe(s.stamp_ns, f"stale sample ({age * 1e-6:.1f} ms old)")

@@ -24,7 +24,9 @@ class ReferenceBuffer:
     samples, 10 V and 0.6 mm). So after a clock restart without a new stream (`restart_clock`),
     points that continue the old stream are ignored until the new stream begins. (The new
     stream's first points cannot come before the new clock's first sample: the reference node
-    makes them from that sample's batch, which the rig sends after the sample itself.)"""
+    makes them from that sample's batch, which the rig sends after the sample itself.) The wait
+    is bounded (`give_up_waiting`): a reference node that saw no restart -- whatever the cause --
+    must not leave the loop without references for good."""
 
     def __init__(self, period_ns: int, keep: int = 1024):
         # keep: the reference node sends its chunks 0.2 s (200 points) ahead; a second of points
@@ -42,6 +44,7 @@ class ReferenceBuffer:
         """After a clock restart: points continuing the old stream are ignored (see class doc)."""
         self.ignored = 0
         """Points ignored so far as the old clock's."""
+        self._restart_stamp: Optional[int] = None
 
     def add(self, stamp_ns: int, point: RefPoint) -> None:
         last = self._last_added
@@ -74,11 +77,23 @@ class ReferenceBuffer:
         fresh = self.stream_start > seq_at_last_sample
         first = self.stream_start if fresh else self.seq + 1
         self.awaiting_stream = not fresh
+        self._restart_stamp = stamp_ns
         for s in list(self._points):
             if ((s - stamp_ns) % self.period_ns or not stamp_ns <= s <= stamp_ns + horizon_ns
                     or self._arrived.get(s, -1) < first):
                 del self._points[s]
                 self._arrived.pop(s, None)
+
+    def give_up_waiting(self, stamp_ns: int, limit_ns: int) -> bool:
+        """True (once) if a new stream was awaited for more than `limit_ns` of the restarted
+        clock up to the sample stamped `stamp_ns`: points continuing the present stream count
+        again from now on."""
+        if not self.awaiting_stream or self._restart_stamp is None:
+            return False
+        if stamp_ns - self._restart_stamp <= limit_ns:
+            return False
+        self.awaiting_stream = False
+        return True
 
     def newest(self) -> Optional[int]:
         """Stamp of the newest point, or None."""

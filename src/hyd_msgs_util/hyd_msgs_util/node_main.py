@@ -34,7 +34,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from .config_files import ConfigError
-from .realtime import raise_to_realtime
+from .realtime import locked_now, raise_to_realtime
 from .loop_params import CPU_AFFINITY, LOCK_MEMORY, PRIORITY
 from .rig_errors import StartupError
 
@@ -119,15 +119,19 @@ def realtime_request(node: Node) -> Optional[tuple[int, bool, list[int]]]:
 
 
 def raise_when_up(node: Node) -> Optional[Callable[[], None]]:
-    """The `when_up` callback that raises this process as the node's realtime.* parameters ask
-    (None for an observer); the outcome goes to the node's log once, a refusal as a warning, and
-    is kept in `node.realtime_state` for its diagnostics."""
+    """For a loop node (None for an observer): its memory locked now, before it answers a single
+    sample -- locking takes a moment in which the process answers nothing (seen: a watchdog trip
+    when a restarted controller locked 0.8 GiB mid-loop) -- and the `when_up` callback that
+    raises it to its priority on its CPUs as its realtime.* parameters ask. The outcome goes to
+    the node's log once, a refusal as a warning, and is kept in `node.realtime_state`."""
     request = realtime_request(node)
     if request is None:
         return None
+    priority, lock, affinity = request
+    locked = locked_now(lock)
 
     def apply() -> None:
-        report = raise_to_realtime(*request)
+        report = raise_to_realtime(priority, False, affinity) + locked
         node.realtime_state = report.text()
         if report.refused:
             node.get_logger().warning(

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import errno
 import gc
 import os
 from dataclasses import dataclass
@@ -36,6 +37,7 @@ from typing import Optional, Sequence
 
 MCL_CURRENT = 1
 MCL_FUTURE = 2
+MCL_ONFAULT = 4
 MAX_PRIORITY = 99
 
 
@@ -45,6 +47,9 @@ class RealtimeReport:
 
     done: tuple[str, ...]
     refused: tuple[str, ...]
+
+    def __add__(self, other: "RealtimeReport") -> "RealtimeReport":
+        return RealtimeReport(self.done + other.done, self.refused + other.refused)
 
     def text(self) -> str:
         parts = list(self.done)
@@ -126,10 +131,16 @@ def set_affinity(cpus: Sequence[int], pid: int = 0) -> Optional[str]:
 
 
 def lock_memory() -> Optional[str]:
-    """mlockall(MCL_CURRENT | MCL_FUTURE): no page of this process is swapped out or faulted in
-    late. None if done, else the reason."""
+    """mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT): no page this process uses is swapped
+    out. On fault, not all at once: a process has reserved far more than it touches (every
+    thread's 8 MiB stack; prefaulted, a controller locked 1.1 GiB and took ~0.1 s doing it, and
+    tearing that down when it was killed held up the loop's core), and what it touches it touches
+    at start-up. Kernels before 4.4 lack MCL_ONFAULT: then everything is locked now. None if
+    done, else the reason."""
     libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+    if libc.mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT) == 0:
+        return None
+    if ctypes.get_errno() == errno.EINVAL and libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
         return None
     err = ctypes.get_errno()
     return (f"mlockall: {os.strerror(err)} (memlock limit "
@@ -188,13 +199,18 @@ def raise_to_realtime(priority: int, lock: bool, affinity: Sequence[int] = ()) -
                         pass
         else:
             done.append(f"SCHED_FIFO priority {priority} ({raised} threads)")
-    if lock:
-        problem = lock_memory()
-        if problem:
-            refused.append(problem)
-        else:
-            done.append(f"memory locked ({locked_bytes() >> 20} MiB)")
+    report = RealtimeReport(tuple(done), tuple(refused)) + locked_now(lock)
     if priority or lock:
         gc.collect()
         gc.freeze()
-    return RealtimeReport(tuple(done), tuple(refused))
+    return report
+
+
+def locked_now(lock: bool) -> RealtimeReport:
+    """Lock this process's memory now if `lock` (lock_memory): what it did, or why not."""
+    if not lock:
+        return RealtimeReport((), ())
+    problem = lock_memory()
+    if problem:
+        return RealtimeReport((), (problem,))
+    return RealtimeReport((f"memory locked ({locked_bytes() >> 20} MiB so far, more as used)",), ())
