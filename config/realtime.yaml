@@ -5,7 +5,8 @@
 # controller manager does; the recorder, the reference node, evaluators and panels stay at the
 # normal priority. Where the OS refuses (no root / CAP_SYS_NICE and no rtprio limit), the node
 # says so once and runs on at the normal priority. Read-only; per node: a section named after it.
-# Lockstep graphs run their loop at the normal priority (graph_spec.LOCKSTEP_LOOP_PARAMS).
+# A loop node in lockstep or on use_sim_time runs at the normal priority on any CPU whatever this
+# says (node_main.paced_by_the_simulator): a lockstep loop has no real time to keep.
 /**:
   ros__parameters:
     realtime:

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from hyd_backstepping.graph_spec import CONTROLLERS, LOCKSTEP_LOOP_PARAMS, GraphError, graph_nodes
+from hyd_backstepping.graph_spec import CONTROLLERS, GraphError, graph_nodes
 from hyd_msgs_util import contract
 from hyd_msgs_util.launcher import NodeProcess, find_executable
 
@@ -23,11 +23,8 @@ def test_graph_variants():
         "simulator", "selector", "identification"]
     assert graph_nodes(recorder_params={"output_dir": "x"})[0].executable == "recorder"
     lock = graph_nodes(lockstep=True)
-    assert lock[0].params == {"lockstep": True, **LOCKSTEP_LOOP_PARAMS}
+    assert lock[0].params == {"lockstep": True}
     assert all(s.params["use_sim_time"] for s in lock[1:])
-    # lockstep's loop at the normal priority (no real time to keep); the reference is no loop node
-    assert [s.executable for s in lock if s.params.get("realtime.thread_priority") == 0] == [
-        "simulator", "selector", "controller"]
     assert all("realtime.thread_priority" not in s.params for s in graph_nodes())
     with pytest.raises(GraphError, match="unknown controller"):
         graph_nodes(controller="lqr")

@@ -110,6 +110,23 @@ def test_a_loop_node_the_os_refuses_says_so_once_and_runs_on(probe, tmp_path):
         assert proc.wait(10) == 0
 
 
+def test_a_loop_node_paced_by_a_lockstep_simulator_stays_at_the_normal_priority(processes, probe):
+    """config/realtime.yaml asks for SCHED_FIFO 50; a selector on use_sim_time has no real time
+    to keep and stays at the normal priority on every CPU, its memory unlocked."""
+    from hyd_msgs_util.launcher import param_args
+    from hyd_msgs_util.realtime import locked_bytes
+    sel = processes.start("hyd_io_bridge", "selector", param_args({"use_sim_time": True}))
+    probe.spin_until(lambda: "lockstep: normal scheduling" in sel.output(), 30.0,
+                     "the selector up and its scheduling in the log")
+    probe.spin_for(0.5)
+    assert sel.output().count("lockstep: normal scheduling") == 1, sel.output()
+    assert "real time:" not in sel.output() and "refused" not in sel.output()
+    tids = thread_ids(sel.proc.pid)
+    assert tids and all(scheduling_of(t) == (os.SCHED_OTHER, 0) for t in tids)
+    assert all(sorted(os.sched_getaffinity(t)) == sorted(os.sched_getaffinity(0)) for t in tids)
+    assert locked_bytes(sel.proc.pid) == 0
+
+
 def test_priority_out_of_range_is_a_programming_error():
     from hyd_msgs_util.realtime import raise_to_realtime
     with pytest.raises(ValueError):

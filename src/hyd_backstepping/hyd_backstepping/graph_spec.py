@@ -18,14 +18,6 @@ CONTROLLERS = {"backstepping": "controller", "pid": "pid_controller",
 /hyd/control/pump_voltage)."""
 
 
-LOCKSTEP_LOOP_PARAMS = {"realtime.thread_priority": 0, "realtime.lock_memory": False}
-"""Lockstep has no real time to keep, only throughput: its loop runs flat out, and at SCHED_FIFO
-it would take what it gets (pinned, one core; on two, nothing left for the session and the tests
-beside it: a service reply then waited > 20 s). At the normal priority on any CPU it is also faster
-(measured here: 10 s of rig time in 6.1-6.9 s, against 7.8-7.9 s at SCHED_FIFO on one core).
-In real time the loop's processes raise themselves (config/realtime.yaml)."""
-
-
 class GraphError(ValueError):
     """A graph variant that cannot be built (unknown controller, impossible combination)."""
 
@@ -68,13 +60,12 @@ def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: boo
                               ("--lockstep",) if lockstep else ()))
         return nodes
     sim_time = {"use_sim_time": lockstep}
-    loop = LOCKSTEP_LOOP_PARAMS if lockstep else {}
     if virtual_rig:
-        nodes.append(NodeSpec("hyd_io_bridge", "virtual_rig", {"lockstep": lockstep, **loop}))
-        nodes.append(NodeSpec("hyd_io_bridge", "io_bridge", {"lockstep": lockstep, **loop}))
+        nodes.append(NodeSpec("hyd_io_bridge", "virtual_rig", {"lockstep": lockstep}))
+        nodes.append(NodeSpec("hyd_io_bridge", "io_bridge", {"lockstep": lockstep}))
     else:
-        nodes.append(NodeSpec("hyd_plant_sim", "simulator", {"lockstep": lockstep, **loop}))
-    nodes.append(NodeSpec("hyd_io_bridge", "selector", {**sim_time, **loop}))
+        nodes.append(NodeSpec("hyd_plant_sim", "simulator", {"lockstep": lockstep}))
+    nodes.append(NodeSpec("hyd_io_bridge", "selector", sim_time))
     if controller != "identification":
         nodes.append(NodeSpec("hyd_backstepping", "reference", sim_time))
     nodes.append(controller_spec(lockstep, controller, controller_params))
@@ -86,9 +77,8 @@ def controller_spec(lockstep: bool, controller: str = "backstepping",
     """One controller node (a key of CONTROLLERS) with `params` overriding its defaults."""
     if controller not in CONTROLLERS:
         raise GraphError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
-    loop = LOCKSTEP_LOOP_PARAMS if lockstep else {}
     return NodeSpec("hyd_backstepping", CONTROLLERS[controller],
-                    {"use_sim_time": lockstep, **loop, **(params or {})})
+                    {"use_sim_time": lockstep, **(params or {})})
 
 
 def with_params(specs: list[NodeSpec], executables: tuple[str, ...], **params: Any) -> list[NodeSpec]:

@@ -109,11 +109,24 @@ def spin_until_shutdown(executor: Executor, done=None,
             when_up()
 
 
+def paced_by_the_simulator(node: Node) -> bool:
+    """True for a node whose loop a lockstep simulator paces (its `lockstep` or `use_sim_time`
+    parameter set): it has no real time to keep, and at SCHED_FIFO a flat-out lockstep loop
+    starves everything else -- seen: on two cores a test process's service reply waited > 20 s
+    behind a lockstep simulator and selector at priority 50 -- and runs slower on one core than
+    at the normal priority (10 s of rig time in 7.8 s against 6.1-7.0 s)."""
+    return any(node.has_parameter(p) and node.get_parameter(p).value is True
+               for p in ("lockstep", "use_sim_time"))
+
+
 def realtime_request(node: Node) -> Optional[tuple[int, bool, list[int]]]:
     """(priority, lock memory, CPU affinity) a loop node asks for (its realtime.* parameters),
-    or None for a node that has none (an observer)."""
+    or None for a node that has none (an observer). A loop paced by a lockstep simulator
+    (paced_by_the_simulator) runs at the normal priority on any CPU, whatever they say."""
     if not node.has_parameter(PRIORITY):
         return None
+    if paced_by_the_simulator(node):
+        return 0, False, []
     return (int(node.get_parameter(PRIORITY).value), bool(node.get_parameter(LOCK_MEMORY).value),
             [int(c) for c in node.get_parameter(CPU_AFFINITY).value])
 
@@ -133,7 +146,10 @@ def raise_when_up(node: Node) -> Optional[Callable[[], None]]:
     def apply() -> None:
         report = raise_to_realtime(priority, False, affinity) + locked
         node.realtime_state = report.text()
-        if report.refused:
+        if paced_by_the_simulator(node):
+            node.get_logger().info("lockstep: normal scheduling on any CPU (paced by the "
+                                   "simulator, no real time to keep)")
+        elif report.refused:
             node.get_logger().warning(
                 f"real-time scheduling refused by the OS, running on at normal priority: "
                 f"{report.text()}")
