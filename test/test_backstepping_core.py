@@ -206,3 +206,22 @@ def test_reference_buffer_waits_for_a_new_stream_a_bounded_time():
     assert refs.give_up_waiting(501 * ms, 500 * ms) and not refs.give_up_waiting(502 * ms, 500 * ms)
     refs.add(301 * ms, (0.25, 0.0, 0.0, 0.0))
     assert refs.exact(301 * ms) == (0.25, 0.0, 0.0, 0.0)
+    # in lockstep the restarted clock crawls while its samples wait: wall time bounds it too
+    refs.restart_clock(400 * ms, 1000 * ms, refs.seq)
+    assert not refs.give_up_waiting(401 * ms, 500 * ms, waited_wall_ns=500 * ms)
+    assert refs.give_up_waiting(401 * ms, 500 * ms, waited_wall_ns=501 * ms)
+
+
+def test_reference_buffer_takes_a_first_stream_that_begins_after_a_restart():
+    """A reference node that comes up after the controller saw the rig reset sends no old stream:
+    its first points are the new stream (seen: a PID run started so crawled at 0.3 s per sample,
+    each sample waiting for points that were being ignored)."""
+    from hyd_backstepping.tracking import ReferenceBuffer
+    ms = 1_000_000
+    refs = ReferenceBuffer(ms)
+    refs.restart_clock(5 * ms, 1000 * ms, refs.seq)  # samples, a reset, and no point yet
+    assert refs.awaiting_stream
+    for j in range(5, 205):
+        refs.add(j * ms, (0.25, 0.0, 0.0, 0.0))
+    assert not refs.awaiting_stream and refs.ignored == 0
+    assert refs.exact(5 * ms) == (0.25, 0.0, 0.0, 0.0)

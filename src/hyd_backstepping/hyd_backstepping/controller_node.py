@@ -51,7 +51,7 @@ RESTART_HORIZON_NS = 1_000_000_000
 """After a clock restart, references up to this far ahead of the new clock are kept."""
 AWAIT_STREAM_NS = 500_000_000
 """After a clock restart, the reference node's new stream is awaited this long (of the new
-clock) at most; then its points count again whatever stream they continue (ReferenceBuffer)."""
+clock, or of wall time) at most; then its points count again whatever stream they continue (ReferenceBuffer)."""
 CONFIG_FILES = ("rig_model.yaml", LOOP_CONFIG, REALTIME_CONFIG, "controller.yaml")
 
 _GAIN_DOC = {
@@ -140,6 +140,7 @@ class ControllerNode(Node):
         self.create_timer(0.01, self._watchdog, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self._pending = None            # (sample, wall time it arrived) waiting for its reference
+        self._restarted_wall_ns = 0     # steady clock [ns] at the last clock restart
         self._last_stamp: int | None = None
         self._last_arrival: int | None = None  # node-clock time the last sample arrived [ns]
         self._last_sent: tuple[int, float] | None = None  # (stamp, u) of the last command
@@ -237,11 +238,13 @@ class ControllerNode(Node):
                 # The points held are the old clock's, unless the reference node saw the new
                 # clock first and began a new stream of points since the last sample.
                 self.refs.restart_clock(s.stamp_ns, RESTART_HORIZON_NS, self._refs_seq)
+                self._restarted_wall_ns = time.monotonic_ns()
                 self._pending = None
         self._last_stamp = s.stamp_ns
         self._last_sample = s
         self._refs_seq = self.refs.seq
-        if self.refs.give_up_waiting(s.stamp_ns, AWAIT_STREAM_NS):
+        if self.refs.give_up_waiting(s.stamp_ns, AWAIT_STREAM_NS,
+                                     time.monotonic_ns() - self._restarted_wall_ns):
             self.get_logger().warning(
                 f"the reference node began no new stream {AWAIT_STREAM_NS * 1e-6:.0f} ms after the "
                 f"clock restarted ({self.refs.ignored} points ignored): its points count again")

@@ -224,7 +224,8 @@ class RigSession:
     # ------------------------------------------------------------------ operations
     def wait_for_graph(self, timeout: float = 60.0) -> None:
         """Until the simulator, the selector, the reference node and the controller all answer
-        (parameter services up, a first controller report): a run must not start without them."""
+        (parameter services up, a first controller report) and hear each other (the selector the
+        controller, the controller the reference node): a run must not start without them."""
         for client, node in ((self._sim_params, SIM_NODE), (self._sel_params, SELECTOR_NODE),
                              (self._ref_params, REFERENCE_NODE),
                              (AsyncParameterClient(self.node, self.controller), self.controller)):
@@ -239,6 +240,11 @@ class RigSession:
         self.spin_until(lambda: self._heard is not None, timeout, "a selector report")
         mark = self._heard
         self.spin_until(lambda: self._heard > mark, timeout, f"the selector to hear {self.controller}")
+        # likewise the controller and the reference node: a controller that has not discovered
+        # the reference node's publisher answers 0 V for want of points (seen: a PID controller
+        # and a reference node started together faulted on the first 150 samples of the run)
+        self.spin_until(lambda: self.rec.controller.get("fault") == "", timeout,
+                        f"{self.controller} answering with references (no fault in its report)")
 
     def wait_for_nodes(self, nodes: Sequence[str], timeout: float = 60.0) -> None:
         """Until these nodes' parameter services answer, and the selector's safety state is in."""

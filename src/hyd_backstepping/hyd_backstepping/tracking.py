@@ -48,7 +48,10 @@ class ReferenceBuffer:
 
     def add(self, stamp_ns: int, point: RefPoint) -> None:
         last = self._last_added
-        new_stream = last is not None and (stamp_ns <= last or (stamp_ns - last) % self.period_ns)
+        # the very first point begins a stream too: a reference node that starts after the
+        # controller saw a clock restart sends no old stream to wait out (seen: a PID run whose
+        # reference node came up after the reset waited 0.3 s of wall time per sample)
+        new_stream = last is None or stamp_ns <= last or (stamp_ns - last) % self.period_ns
         self._last_added = stamp_ns
         if new_stream:
             self._points.clear()
@@ -84,13 +87,14 @@ class ReferenceBuffer:
                 del self._points[s]
                 self._arrived.pop(s, None)
 
-    def give_up_waiting(self, stamp_ns: int, limit_ns: int) -> bool:
-        """True (once) if a new stream was awaited for more than `limit_ns` of the restarted
-        clock up to the sample stamped `stamp_ns`: points continuing the present stream count
-        again from now on."""
+    def give_up_waiting(self, stamp_ns: int, limit_ns: int, waited_wall_ns: int = 0) -> bool:
+        """True (once) if a new stream was awaited for more than `limit_ns` -- of the restarted
+        clock up to the sample stamped `stamp_ns`, or of wall time (`waited_wall_ns` since the
+        restart: in lockstep the clock crawls while samples wait for their points): points
+        continuing the present stream count again from now on."""
         if not self.awaiting_stream or self._restart_stamp is None:
             return False
-        if stamp_ns - self._restart_stamp <= limit_ns:
+        if stamp_ns - self._restart_stamp <= limit_ns and waited_wall_ns <= limit_ns:
             return False
         self.awaiting_stream = False
         return True
