@@ -15,7 +15,7 @@ CASES = {
     "bench_bags.py": ([], ["k = 1: published", "ratio hyd_bag summary / bare rosbags"]),
     "bench_control_loop.py": ([], ["recorder on",
                                    "CPU while the runs ran: recorder", "the loop's processes",
-                                   "bare loop", "the graph (4 procs)",
+                                   "bare loop", "the graph (+ recorder)",
                                    "p99 ratio from stamp"]),
     "relay_vs_linear.py": (["--plot", "{tmp}/relay.png"], ["sweep: 1 positions", "plot:"]),
     "soak.py": (["--out", "{tmp}/soak"], ["0 dropped", "soak: ok"]),

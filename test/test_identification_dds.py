@@ -145,7 +145,11 @@ def test_all_stop_during_a_sweep_zeroes_the_actuators_at_once_and_aborts_it(rig,
     results.clear()   # the latched result of the first sweep
     progress.clear()  # and its latched last progress report
     assert probe.call(Trigger, ident.START_SERVICE, Trigger.Request()).success
+    # the relay phase, and this probe hearing both commands: its subscriptions are new, and
+    # under load the publishers discover them late (seen in full runs: the override, a few
+    # periods long, came before the probe heard anything)
     probe.spin_until(lambda: progress and "relay" in progress[-1], 60.0, "the relay phase")
+    probe.spin_until(lambda: len(cmd) > 100 and len(act) > 100, 30.0, "the relay's commands")
     probe.spin_for(0.2)
     reply = probe.call(Trigger, contract.SELECTOR_ALL_STOP_SERVICE, Trigger.Request())
     assert reply.success, reply.message
@@ -153,12 +157,19 @@ def test_all_stop_during_a_sweep_zeroes_the_actuators_at_once_and_aborts_it(rig,
     probe.spin_for(1.0)
     result = yaml.safe_load(results[-1])
     assert result["state"] == "aborted" and "all-stop" in result["reason"], result["reason"]
-    overridden = sorted(s for s in act if act[s] == 0.0 and cmd.get(s, 0.0) != 0.0)
-    assert overridden, "the selector never overrode the relay"
-    t_stop = overridden[0]
+    # The stop: the first 0 V on the actuators after the relay drove them (up to then +-A).
+    driven = sorted(s for s, u in act.items() if u != 0.0)
+    assert driven, f"the relay never drove the actuators ({len(cmd)} commands, {len(act)} heard)"
+    t_stop = min((s for s, u in act.items() if u == 0.0 and s > driven[0]), default=None)
+    assert t_stop is not None, "no 0 V on the actuators after the all-stop"
+    before = [s for s in sorted(act) if s < t_stop][-50:]
+    assert len(before) == 50 and all(act[s] != 0.0 for s in before), "the relay was not running"
     # The actuators get 0 V from the stop on, whatever the relay says (the selector answers);
     # the relay itself learns of it from the latched safety state, a message on another topic:
-    # within one period here, within a few under full CI load (seen: 10) -- 20 is the bound.
+    # at the same sample (when that message reaches it before the next sample, likely under
+    # load), within one period here, within a few under full CI load (seen: 10) -- 20 is the
+    # bound. (That the selector overrides a controller that goes on commanding:
+    # test_selector_dds, with the test as the controller.)
     assert all(u == 0.0 for s, u in act.items() if s >= t_stop), "a nonzero actuator command"
     late = sorted(s for s, u in cmd.items() if s > t_stop + 20 * PERIOD_NS and u != 0.0)
     print(f"\nall-stop at stamp {t_stop}: relay commands after it at "

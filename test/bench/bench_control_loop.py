@@ -18,7 +18,7 @@
    selector, the selector the rig: 3 publishes and 4 deliveries per period). Both executors
    with the full run, the events executor (the default) with --short.
 `--short` (the default test run): poly-10mm-2s in real time only, 1 s of latency against the bare
-loop only: the script works.
+loop only, the graph's measured on the tracking run's (with the recorder): the script works.
 """
 from __future__ import annotations
 
@@ -85,9 +85,10 @@ def bare(role: str) -> int:
     return 0
 
 
-def probe(sample_topic: str, command_topic: str, seconds: float) -> int:
+def probe(sample_topic: str, command_topic: str, seconds: float, warm_up: float) -> int:
     """Every sample's stamp and arrival, every command's stamp and arrival [ns, system clock],
-    for `seconds` after a 2 s warm-up; JSON on stdout."""
+    for `seconds` after `warm_up` seconds from the first sample and command heard; JSON on
+    stdout."""
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -115,7 +116,15 @@ def probe(sample_topic: str, command_topic: str, seconds: float) -> int:
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=True)
     ex = make_executor()
     ex.add_node(node)
-    for duration, record in ((2.0, False), (seconds, True)):
+    heard = [0, 0]   # samples, commands before recording: discovery takes a second or two
+    node.create_subscription(JointState, sample_topic, lambda d: heard.__setitem__(0, 1),
+                             QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+    node.create_subscription(JointState, command_topic, lambda d: heard.__setitem__(1, 1),
+                             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE), raw=True)
+    give_up = time.monotonic() + 20.0
+    while not all(heard) and time.monotonic() < give_up:
+        ex.spin_once(timeout_sec=0.05)
+    for duration, record in ((warm_up, False), (seconds, True)):
         on[0] = record
         end = time.monotonic() + duration
         while time.monotonic() < end:
@@ -129,12 +138,17 @@ def probe(sample_topic: str, command_topic: str, seconds: float) -> int:
 
 # ----------------------------------------------------------------------------- measuring
 def run_probe(sample_topic: str, command_topic: str, seconds: float, env) -> dict:
+    warm_up = 2.0 if seconds >= 5.0 else 0.5   # a short run only checks that it works
     out = subprocess.run([sys.executable, __file__, "--probe", sample_topic, command_topic,
-                          str(seconds)], env=env, capture_output=True, text=True,
+                          str(seconds), str(warm_up)], env=env, capture_output=True, text=True,
                          timeout=seconds + 60)
     if out.returncode != 0:
         raise SystemExit(f"probe failed: {out.stderr[-2000:]}")
-    return json.loads(out.stdout)
+    got = json.loads(out.stdout)
+    if not got["samples"] or not got["commands"]:
+        raise SystemExit(f"the probe heard {len(got['samples'])} samples on {sample_topic} and "
+                         f"{len(got['commands'])} commands on {command_topic}: nothing to measure")
+    return got
 
 
 def latency_figures(got: dict) -> dict:
@@ -179,7 +193,6 @@ def graph_setup(seconds: float, env) -> tuple[dict, dict]:
     from hyd_backstepping.experiment import RigSession
     from hyd_backstepping.graph_spec import graph_nodes
     from hyd_backstepping.main_job import LOAD_PRESSURE, start_node
-    from hyd_msgs_util import contract
     from hyd_msgs_util.launcher import ProcessGroup
     rclpy.init()
     try:
@@ -190,26 +203,36 @@ def graph_setup(seconds: float, env) -> tuple[dict, dict]:
             s.wait_for_graph()
             s.prepare_rig(LOAD_PRESSURE)   # mode 1: the controller's commands go through
             s._pause(1.0)
-            c0 = {n.name: cpu_seconds(n.proc.pid) for n in g.nodes}
-            t0 = time.monotonic()
-            got = run_probe(contract.SAMPLE.name, contract.PUMP_VOLTAGE.name, seconds, env)
-            shares = cpu_shares(c0, {n.name: cpu_seconds(n.proc.pid) for n in g.nodes},
-                                time.monotonic() - t0)
-            stopped = s.safety.get("stopped") == "True"
+            fig, shares = graph_latency(g, s, seconds, env)
             s.close()
     finally:
         rclpy.try_shutdown()
-    fig = latency_figures(got)
-    fig["all_stop"] = stopped
     return fig, shares
 
 
-def run_latency(seconds: float, executors, full: bool) -> None:
+def graph_latency(g, s, seconds: float, env) -> tuple[dict, dict]:
+    """Latency figures and CPU shares of the graph in ProcessGroup `g`, up and in mode 1 (its
+    session `s`), measured by the probe for `seconds`."""
+    from hyd_msgs_util import contract
+    c0 = {n.name: cpu_seconds(n.proc.pid) for n in g.nodes}
+    t0 = time.monotonic()
+    got = run_probe(contract.SAMPLE.name, contract.PUMP_VOLTAGE.name, seconds, env)
+    shares = cpu_shares(c0, {n.name: cpu_seconds(n.proc.pid) for n in g.nodes},
+                        time.monotonic() - t0)
+    fig = latency_figures(got)
+    fig["all_stop"] = s.safety.get("stopped") == "True"
+    return fig, shares
+
+
+def run_latency(seconds: float, executors, full: bool, graph=None) -> None:
+    """`graph`: (figures, shares) already measured on the tracking run's graph (--short: one
+    graph start less), else the graph is started for it."""
     for executor in executors:
         env = dict(os.environ, HYD_RIG_EXECUTOR=executor)
         rows = [("bare ping-pong (2 procs)", *bare_setup(("ping", "pong"), seconds, env))] if full else []
         rows += [("bare loop (3 procs)", *bare_setup(("ping", "controller", "selector"), seconds, env)),
-                 ("the graph (4 procs)", *graph_setup(seconds, env))]
+                 ("the graph (4 procs)", *graph_setup(seconds, env)) if graph is None else
+                 ("the graph (+ recorder)", *graph)]
         print(f"  executor {executor}:")
         for label, f, shares in rows:
             print(f"    {label:<25} from stamp p50 {f['stamp_p50']:.3f} p99 {f['stamp_p99']:.3f} ms; "
@@ -223,7 +246,9 @@ def run_latency(seconds: float, executors, full: bool) -> None:
                   f"from arrival {g['arrival_p99'] / f['arrival_p99']:.2f} (goal <= 1.2)")
 
 
-def run_tracking(names, full: bool) -> None:
+def run_tracking(names, full: bool, latency_s: float = 0.0):
+    """The tracking runs; with `latency_s`, the loop latency measured on the real-time graph
+    after them -- (figures, shares) -- else None."""
     import rclpy
 
     from hyd_backstepping.experiment import RigSession
@@ -237,6 +262,7 @@ def run_tracking(names, full: bool) -> None:
     if full:   # (lockstep runs the same code with one flag: the test suite has it, test_control_dds)
         variants = [("lockstep, separate processes", True, False, False), *variants,
                     ("real time 1 kHz, composed (one process)", False, True, False)]
+    latency = None
     for label, lockstep, composed, record in variants:
         print(f"  {label}:")
         rclpy.init()
@@ -261,10 +287,13 @@ def run_tracking(names, full: bool) -> None:
                 print(f"    {r.line()}", flush=True)
             shares = cpu_shares(c0, {n.name: cpu_seconds(n.proc.pid) for n in g.nodes},
                                 time.monotonic() - t0)
+            if latency_s and not lockstep and not composed:
+                latency = graph_latency(g, s, latency_s, dict(os.environ))
             s.close()
         rclpy.try_shutdown()
         print(f"    rig time / wall time (incl. resets and starts): {rig / wall:.2f}")
         print(f"    CPU while the runs ran: {shares_line(shares, LOOP_NODES)}")
+    return latency
 
 
 def main() -> int:
@@ -274,23 +303,27 @@ def main() -> int:
     ap.add_argument("--skip-tracking", action="store_true")
     ap.add_argument("--skip-latency", action="store_true")
     ap.add_argument("--bare", help=argparse.SUPPRESS)
-    ap.add_argument("--probe", nargs=3, help=argparse.SUPPRESS)
+    ap.add_argument("--probe", nargs=4, help=argparse.SUPPRESS)
     opts = ap.parse_args()
     if opts.bare:
         return bare(opts.bare)
     if opts.probe:
-        return probe(opts.probe[0], opts.probe[1], float(opts.probe[2]))
+        return probe(opts.probe[0], opts.probe[1], float(opts.probe[2]), float(opts.probe[3]))
     from hyd_msgs_util.config_files import config_path, load_yaml
     names = (["poly-10mm-2s"] if opts.short
              else load_yaml(config_path("trajectories.yaml"))["test_set"])
     print(f"hyd-rig control loop benchmark ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores)")
+    seconds = 1.0 if opts.short else opts.seconds
+    graph = None
     if not opts.skip_tracking:
         print("1. tracking (true position - reference), 50 bar load:")
-        run_tracking(names, full=not opts.short)
+        # --short: the latency of the tracking run's graph, not of one started for it
+        graph = run_tracking(names, full=not opts.short,
+                             latency_s=seconds if opts.short and not opts.skip_latency else 0.0)
     if not opts.skip_latency:
-        seconds = 1.0 if opts.short else opts.seconds
         print(f"2. loop latency, real time 1 kHz, {seconds:g} s each, sample -> answer at the probe:")
-        run_latency(seconds, ("events",) if opts.short else ("events", "single"), not opts.short)
+        run_latency(seconds, ("events",) if opts.short else ("events", "single"), not opts.short,
+                    graph)
     return 0
 
 

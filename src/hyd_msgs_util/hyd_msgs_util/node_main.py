@@ -34,7 +34,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from .config_files import ConfigError
-from .realtime import locked_now, raise_to_realtime
+from .realtime import freeze_heap, locked_now, raise_to_realtime
 from .loop_params import CPU_AFFINITY, LOCK_MEMORY, PRIORITY
 from .rig_errors import StartupError
 
@@ -132,9 +132,9 @@ def realtime_request(node: Node) -> Optional[tuple[int, bool, list[int]]]:
 
 
 def raise_when_up(node: Node) -> Optional[Callable[[], None]]:
-    """For a loop node (None for an observer): its memory locked now, before it answers a single
-    sample -- locking takes a moment in which the process answers nothing (seen: a watchdog trip
-    when a restarted controller locked 0.8 GiB mid-loop) -- and the `when_up` callback that
+    """For a loop node (None for an observer): its memory locked and its heap frozen now, before
+    it answers a single sample -- both take a moment in which the process answers nothing (seen:
+    a watchdog trip when a restarted controller locked 0.8 GiB mid-loop) -- and the `when_up` callback that
     raises it to its priority on its CPUs as its realtime.* parameters ask. The outcome goes to
     the node's log once, a refusal as a warning, and is kept in `node.realtime_state`."""
     request = realtime_request(node)
@@ -142,9 +142,11 @@ def raise_when_up(node: Node) -> Optional[Callable[[], None]]:
         return None
     priority, lock, affinity = request
     locked = locked_now(lock)
+    if priority or lock:
+        freeze_heap()   # now, not when raised: by then the node may be answering samples
 
     def apply() -> None:
-        report = raise_to_realtime(priority, False, affinity) + locked
+        report = raise_to_realtime(priority, False, affinity, freeze=False) + locked
         node.realtime_state = report.text()
         if paced_by_the_simulator(node):
             node.get_logger().info("lockstep: normal scheduling on any CPU (paced by the "

@@ -168,11 +168,12 @@ def locked_bytes(pid: int = 0) -> int:
     return 0
 
 
-def raise_to_realtime(priority: int, lock: bool, affinity: Sequence[int] = ()) -> RealtimeReport:
+def raise_to_realtime(priority: int, lock: bool, affinity: Sequence[int] = (),
+                      freeze: bool = True) -> RealtimeReport:
     """Raise this process (all its threads) to SCHED_FIFO `priority` on the CPUs of `affinity`
     (cpus_of; empty: any) -- priority 0 leaves the scheduling, and the CPUs, to the OS -- and lock
-    its memory if `lock`; freeze the garbage collector's start-up objects. Never raises for what
-    the OS refuses: the report says it."""
+    its memory if `lock`; freeze the garbage collector's start-up objects if `freeze`
+    (freeze_heap). Never raises for what the OS refuses: the report says it."""
     if not 0 <= priority <= MAX_PRIORITY:
         raise ValueError(f"thread priority must be 0..{MAX_PRIORITY}, got {priority}")
     done, refused = [], []
@@ -200,10 +201,18 @@ def raise_to_realtime(priority: int, lock: bool, affinity: Sequence[int] = ()) -
         else:
             done.append(f"SCHED_FIFO priority {priority} ({raised} threads)")
     report = RealtimeReport(tuple(done), tuple(refused)) + locked_now(lock)
-    if priority or lock:
-        gc.collect()
-        gc.freeze()
+    if freeze and (priority or lock):
+        freeze_heap()
     return report
+
+
+def freeze_heap() -> None:
+    """One full garbage collection, then every object alive now moved out of the collector's
+    reach (gc.freeze): later collections skip the start-up objects (imports, parameters,
+    message types) and stay short. The collection itself takes a while in a node process --
+    call this before the loop runs, not in the middle of it."""
+    gc.collect()
+    gc.freeze()
 
 
 def locked_now(lock: bool) -> RealtimeReport:
