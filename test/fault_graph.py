@@ -55,6 +55,9 @@ class Graph:
         return proc
 
     def restart(self, name):
+        # reports from before the restart say nothing of the graph after it (seen: the killed
+        # controller's last 'no fault' let loop_runs_again reset before the new one answered)
+        self.diag.clear()
         return start_node(self.group, self.specs[name])
 
     def others_running(self, *dead):
