@@ -122,12 +122,14 @@ def test_all_stop_during_a_sweep_zeroes_the_actuators_at_once_and_aborts_it(rig,
     session.ensure_running()
     deep = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE)
     cmd, act = {}, {}
+    # raw, decoded by hand: the lockstep loop runs flat out (several kHz), and this process must
+    # keep up with both topics (JointState messages taken apart by rclpy fell seconds behind)
     probe.node.create_subscription(
         JointState, contract.CONTROL_COMMAND.name,
-        lambda m: cmd.__setitem__(messages.ns_from_time(m.header.stamp), m.position[0]), deep)
+        lambda d: cmd.__setitem__(*messages.pump_voltage_from_bytes(d)), deep, raw=True)
     probe.node.create_subscription(
         JointState, contract.PUMP_VOLTAGE.name,
-        lambda m: act.__setitem__(messages.ns_from_time(m.header.stamp), m.position[0]), deep)
+        lambda d: act.__setitem__(*messages.pump_voltage_from_bytes(d)), deep, raw=True)
     progress, results = [], []
     probe.node.create_subscription(String, ident.PROGRESS_TOPIC, lambda m: progress.append(m.data),
                                    ident.LATCHED)
@@ -154,14 +156,20 @@ def test_all_stop_during_a_sweep_zeroes_the_actuators_at_once_and_aborts_it(rig,
     reply = probe.call(Trigger, contract.SELECTOR_ALL_STOP_SERVICE, Trigger.Request())
     assert reply.success, reply.message
     probe.spin_until(lambda: results, 30.0, "the aborted sweep's result")
-    probe.spin_for(1.0)
     result = yaml.safe_load(results[-1])
     assert result["state"] == "aborted" and "all-stop" in result["reason"], result["reason"]
     # The stop: the first 0 V on the actuators after the relay drove them (up to then +-A).
     driven = sorted(s for s, u in act.items() if u != 0.0)
     assert driven, f"the relay never drove the actuators ({len(cmd)} commands, {len(act)} heard)"
-    t_stop = min((s for s, u in act.items() if u == 0.0 and s > driven[0]), default=None)
-    assert t_stop is not None, "no 0 V on the actuators after the all-stop"
+
+    def first_zero():
+        return min((s for s, u in act.items() if u == 0.0 and s > driven[0]), default=None)
+    # this process may still be working through the commands from before the stop (a reliable
+    # queue; seen in CI with a busy core beside it): until it has heard 0.1 s of rig time after it
+    probe.spin_until(lambda: first_zero() is not None and max(act) > first_zero() + 100 * PERIOD_NS
+                     and max(cmd) > first_zero() + 100 * PERIOD_NS, 30.0,
+                     "the actuator and relay commands after the all-stop")
+    t_stop = first_zero()
     before = [s for s in sorted(act) if s < t_stop][-50:]
     assert len(before) == 50 and all(act[s] != 0.0 for s in before), "the relay was not running"
     # The actuators get 0 V from the stop on, whatever the relay says (the selector answers);
