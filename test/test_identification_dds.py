@@ -13,10 +13,9 @@ import numpy as np
 import pytest
 from conftest import FULL_RUN, node_echo
 import yaml
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from hyd_backstepping import identification_node as ident
 from hyd_backstepping.experiment import RigSession
@@ -120,16 +119,21 @@ def test_sweep_converges_everywhere_and_matches_the_true_limit_cycle(rig):
 def test_all_stop_during_a_sweep_zeroes_the_actuators_at_once_and_aborts_it(rig, probe):
     group, session, out = rig
     session.ensure_running()
-    deep = QoSProfile(depth=20000, reliability=ReliabilityPolicy.RELIABLE)
     cmd, act = {}, {}
-    # raw, decoded by hand: the lockstep loop runs flat out (several kHz), and this process must
-    # keep up with both topics (JointState messages taken apart by rclpy fell seconds behind)
-    probe.node.create_subscription(
-        JointState, contract.CONTROL_COMMAND.name,
-        lambda d: cmd.__setitem__(*messages.pump_voltage_from_bytes(d)), deep, raw=True)
-    probe.node.create_subscription(
-        JointState, contract.PUMP_VOLTAGE.name,
-        lambda d: act.__setitem__(*messages.pump_voltage_from_bytes(d)), deep, raw=True)
+
+    def rows_into(d):
+        def on(data):
+            for stamp, (u,) in messages.series_from_bytes(data, [contract.PUMP_CHANNEL])[1]:
+                d[stamp] = u
+        return on
+    # every command, from the 50 Hz batches (reliable, every row), not the 1 kHz loop topics:
+    # the lockstep loop runs flat out at several kHz, and with a busy core beside it this process
+    # fell behind on those -- it had heard only the idle 0 V from before the sweep when the
+    # result came (2 CI runs of 4)
+    probe.node.create_subscription(JointTrajectory, contract.CONTROL_COMMAND_BATCH.name,
+                                   rows_into(cmd), contract.CONTROL_COMMAND_BATCH.qos, raw=True)
+    probe.node.create_subscription(JointTrajectory, contract.PUMP_VOLTAGE_BATCH.name,
+                                   rows_into(act), contract.PUMP_VOLTAGE_BATCH.qos, raw=True)
     progress, results = [], []
     probe.node.create_subscription(String, ident.PROGRESS_TOPIC, lambda m: progress.append(m.data),
                                    ident.LATCHED)
@@ -147,11 +151,11 @@ def test_all_stop_during_a_sweep_zeroes_the_actuators_at_once_and_aborts_it(rig,
     results.clear()   # the latched result of the first sweep
     progress.clear()  # and its latched last progress report
     assert probe.call(Trigger, ident.START_SERVICE, Trigger.Request()).success
-    # the relay phase, and this probe hearing both commands: its subscriptions are new, and
-    # under load the publishers discover them late (seen in full runs: the override, a few
-    # periods long, came before the probe heard anything)
+    # the relay phase, and this probe hearing the relay on the actuators: its subscriptions are
+    # new, and under load the publishers discover them late
     probe.spin_until(lambda: progress and "relay" in progress[-1], 60.0, "the relay phase")
-    probe.spin_until(lambda: len(cmd) > 100 and len(act) > 100, 30.0, "the relay's commands")
+    probe.spin_until(lambda: sum(1 for u in act.values() if u != 0.0) > 100, 30.0,
+                     "the relay's commands on the actuators")
     probe.spin_for(0.2)
     reply = probe.call(Trigger, contract.SELECTOR_ALL_STOP_SERVICE, Trigger.Request())
     assert reply.success, reply.message
