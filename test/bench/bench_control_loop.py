@@ -137,6 +137,10 @@ def probe(sample_topic: str, command_topic: str, seconds: float, warm_up: float)
 
 
 # ----------------------------------------------------------------------------- measuring
+class NothingHeard(RuntimeError):
+    """The probe heard no sample or no answer: the set-up did not run."""
+
+
 def run_probe(sample_topic: str, command_topic: str, seconds: float, env) -> dict:
     warm_up = 2.0 if seconds >= 5.0 else 0.5   # a short run only checks that it works
     out = subprocess.run([sys.executable, __file__, "--probe", sample_topic, command_topic,
@@ -146,7 +150,7 @@ def run_probe(sample_topic: str, command_topic: str, seconds: float, env) -> dic
         raise SystemExit(f"probe failed: {out.stderr[-2000:]}")
     got = json.loads(out.stdout)
     if not got["samples"] or not got["commands"]:
-        raise SystemExit(f"the probe heard {len(got['samples'])} samples on {sample_topic} and "
+        raise NothingHeard(f"the probe heard {len(got['samples'])} samples on {sample_topic} and "
                          f"{len(got['commands'])} commands on {command_topic}: nothing to measure")
     return got
 
@@ -229,10 +233,16 @@ def run_latency(seconds: float, executors, full: bool, graph=None) -> None:
     graph start less), else the graph is started for it."""
     for executor in executors:
         env = dict(os.environ, HYD_RIG_EXECUTOR=executor)
-        rows = [("bare ping-pong (2 procs)", *bare_setup(("ping", "pong"), seconds, env))] if full else []
-        rows += [("bare loop (3 procs)", *bare_setup(("ping", "controller", "selector"), seconds, env)),
-                 ("the graph (4 procs)", *graph_setup(seconds, env)) if graph is None else
-                 ("the graph (+ recorder)", *graph)]
+        try:
+            rows = [("bare ping-pong (2 procs)", *bare_setup(("ping", "pong"), seconds, env))] if full else []
+            rows += [("bare loop (3 procs)", *bare_setup(("ping", "controller", "selector"), seconds, env)),
+                     ("the graph (4 procs)", *graph_setup(seconds, env)) if graph is None else
+                     ("the graph (+ recorder)", *graph)]
+        except NothingHeard as exc:
+            if executor == executors[0]:
+                raise   # the default executor must measure
+            print(f"  executor {executor}: nothing measured -- {exc}")
+            continue
         print(f"  executor {executor}:")
         for label, f, shares in rows:
             print(f"    {label:<25} from stamp p50 {f['stamp_p50']:.3f} p99 {f['stamp_p99']:.3f} ms; "
