@@ -58,7 +58,7 @@ def test_raised_all_threads_pinned_and_locked():
 
 def test_refused_by_the_os_says_why_and_runs_on():
     if shutil.which("setpriv") is None or shutil.which("prlimit") is None:
-        pytest.skip("setpriv/prlimit (util-linux) are needed to take the rights away")
+        pytest.fail("setpriv and prlimit (util-linux) are needed to take the rights away")
     # no CAP_SYS_NICE / CAP_IPC_LOCK, rtprio limit 0, memlock 64 KiB: as on a PC without rtprio
     r = _probe(12, 1, prefix=("prlimit", "--rtprio=0", "--memlock=65536:65536", "setpriv",
                                "--bounding-set=-sys_nice,-ipc_lock"))
