@@ -78,22 +78,12 @@ def test_modes_reach_the_rig_and_manual_takes_precedence(processes, probe):
         assert panel.reset().success
     for n in (1, 2, 3, 4, 5):
         want = list(TABLE.mode(n).pattern)
-        # The real-time simulator's samples stop for > 100 ms when this VM stalls: the selector
-        # then trips (correctly) and holds mode 2. Such a trip is reset and the mode asked again.
-        for attempt in range(3):
-            if panel.stopped():
-                panel.reset()
-                probe.spin_for(0.1)
-            n_valves = len(panel.valves)
-            assert panel.mode(n).success or attempt < 2
-            try:
-                probe.spin_until(lambda: any(list(v.data) == want for v in panel.valves[n_valves:])
-                                 and not panel.stopped(), 15.0,
-                                 f"mode {n}'s pattern on the actuator topic")
-                break
-            except AssertionError:
-                if attempt == 2 or not panel.stopped():
-                    raise
+        # one request per mode, no retry: the selector runs with 1 s limits (STALL_TOLERANT) and,
+        # as the simulator, at SCHED_FIFO on its core -- a trip here is a failure to look into
+        n_valves = len(panel.valves)
+        assert panel.mode(n).success
+        probe.spin_until(lambda: any(list(v.data) == want for v in panel.valves[n_valves:])
+                         and not panel.stopped(), 15.0, f"mode {n}'s pattern on the actuator topic")
 
         def sim_mode():
             for arr in reversed(diag):
