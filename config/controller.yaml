@@ -1,5 +1,6 @@
 # Backstepping position controller (hyd_backstepping controller). The model terms f1, f2, g come
-# from rig_model.yaml (model.*). Gains are live: `ros2 param set /backstepping_controller gains.k1 30.0`.
+# from rig_model.yaml (model.*). Gains are live: `ros2 param set /backstepping_controller gains.k1 30.0`
+# (`gains.rho1 1e-11` too: number text is taken as the number); `ros2 param dump` loads back.
 # How these defaults were found, and their margins: README "Controller tuning". The loop timing
 # and safe states (rate, stale samples, missing references) are in control_loop.yaml.
 backstepping_controller:

@@ -1,5 +1,5 @@
 # Relay identification over the stroke (hyd_backstepping identification; seed 004 §7, rig.md §6).
-# The encoder resolution it assumes is io_bridge.yaml's io.encoder_m_per_count.
+# The encoder resolution it assumes is sensors.yaml's sensors.encoder_step.
 relay_identification:
   ros__parameters:
     positions: [0.05, 0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40, 0.45]   # m, 9 over the stroke

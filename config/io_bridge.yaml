@@ -22,11 +22,8 @@
         V6: 13
         end_left: 12
         end_right: 21
-      adc_counts_per_unit: 32768    # 16-bit converters: +-1 unit (+-10 V) = +-32768 counts
-      encoder_m_per_count: 2.0e-5   # m, SSI encoder TR CE-65 (T9)
-      gains:                        # Table 11
-        pressure_bar_per_unit: 315.0    # p_A, p_L (and p_B where fitted), absolute
-        z_act_mm_per_unit: 17.72
+      # the inputs' converter and gains, the encoder step and offset: config/sensors.yaml (shared)
+      gains:                        # Table 11, outputs
         control_unit_per_volt: 0.1      # pump valve output
         load_unit_per_bar: 0.0031746031746031746   # desired load output: 1/315 per bar
         pump_max_pressure_unit: 1.0     # pump maximum pressure output, a constant
@@ -38,7 +35,8 @@ io_bridge:
     lockstep_resend_s: 0.2    # s, lockstep: publish the current sample again if unanswered
     lockstep_timeout_s: 5.0   # s, lockstep: a transaction unanswered this long = link lost (read-only)
     stale_polls: 20           # real time: this many polls with an unchanged step counter = stale input
-    encoder_offset: 0.1234    # m, raw encoder reading at x = 0 (Task 4); /hyd/io/zero_encoder sets it
+    actuator_timeout_s: 0.2   # s, real time: no valid pump command for this long (the selector gone) ->
+                              # 0 V and mode 2 written until the next one; 4 selector watchdog periods (read-only)
     calibration_file: ""      # YAML file the encoder offset is stored in ('' = not stored)
     reconnect:
       min_s: 0.1              # s, first reconnect delay after a lost connection

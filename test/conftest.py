@@ -1,31 +1,33 @@
-"""Test-session set-up shared by every test: DDS isolation and the built workspace on the path.
-
-Tests that use DDS run in a ROS domain of their own, discover only on localhost, and log into a
-temporary directory; this is set before rclpy is imported anywhere in the session.
+"""Fixtures shared by every test (the groups: unit/, node/, graph/, faults/, install/; helpers in
+support/, a package on the path by pytest.ini). DDS isolation comes first: support/isolation.py.
 """
 from __future__ import annotations
 
+import gc
 import os
-import sys
-import tempfile
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-DOMAIN_ID = 1 + os.getpid() % 100
-_LOG_DIR = tempfile.mkdtemp(prefix="hyd-rig-test-ros-log-")
-os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ["ROS_LOG_DIR"] = _LOG_DIR
-os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
-os.environ.pop("HYD_RIG_CONFIG_DIR", None)
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from support.isolation import DOMAIN_ID, LOG_DIR, node_echo  # first: before rclpy anywhere
 
 import pytest  # noqa: E402
 
 
 def pytest_report_header(config):
-    return [f"hyd-rig: ROS_DOMAIN_ID={DOMAIN_ID}, discovery LOCALHOST, ROS_LOG_DIR={_LOG_DIR}",
+    return [f"hyd-rig: ROS_DOMAIN_ID={DOMAIN_ID}, discovery LOCALHOST, ROS_LOG_DIR={LOG_DIR}",
             f"AMENT_PREFIX_PATH={os.environ.get('AMENT_PREFIX_PATH', '(unset: run test/run_tests.sh)')}"]
+
+
+@pytest.fixture(autouse=True)
+def no_collector_pause():
+    """Python's cyclic garbage collector off while a test runs, on again between tests. The test
+    process plays rig, controller or operator for the nodes under test at the normal priority,
+    and by the node group it holds every module the unit tests imported: a full collection there
+    took 100-140 ms on an idle machine (gc.callbacks, measured), over 200 ms in CI -- the 0.2 s
+    watchdogs then tripped on the test's own silence (a 203 ms 'controller command stale' in
+    place of the over-pressure trip under test). The nodes freeze their heaps once up
+    (realtime.freeze_heap); what a test leaves in cycles is collected after it."""
+    gc.disable()
+    yield
+    gc.enable()
 
 
 @pytest.fixture(scope="session")
@@ -39,22 +41,11 @@ def ros():
 
 @pytest.fixture
 def probe(ros):
-    """A test-side ROS node with helpers to publish, collect and wait (see rig_testing.Probe)."""
-    from rig_testing import Probe
+    """A test-side ROS node with helpers to publish, collect and wait (see support/rig_testing.py)."""
+    from support.rig_testing import Probe
     p = Probe()
     yield p
     p.close()
-
-
-FULL_RUN = os.environ.get("HYD_TEST_FULL") == "1"
-"""HYD_TEST_FULL=1: the sets the default run leaves out for its 10-minute budget run too."""
-
-
-def node_echo():
-    """Where started nodes' output goes: HYD_TEST_ECHO=<file> appends it there (for looking
-    into a failure), else it is kept only in memory (NodeProcess.output())."""
-    path = os.environ.get("HYD_TEST_ECHO")
-    return open(path, "a") if path else None
 
 
 @pytest.fixture

@@ -6,4 +6,10 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 # shellcheck disable=SC1091
 . "$here/setup_env.sh"
 cd "$HYD_RIG_ROOT"
-exec python -m pytest test "$@"
+# the groups in order of scope: ROS-free first, then one node, the graph, the faults, the install
+# (a path among the arguments runs just that)
+groups=(test/unit test/node test/graph test/faults test/install)
+for a in "$@"; do
+  if [ -e "${a%%::*}" ]; then groups=(); break; fi
+done
+exec python -m pytest "${groups[@]}" "$@"

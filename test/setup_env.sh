@@ -29,6 +29,9 @@ set +u; . "$VENV/bin/activate"; set -u
 cd "$HYD_RIG_ROOT"
 mkdir -p log
 say "colcon build (src/ -> install/)"
+# from scratch: a module removed or moved in src/ must not linger in install/ and still import
+# (a fresh clone has none; 7 s for the four packages)
+rm -rf build install
 if ! colcon build --base-paths src --event-handlers console_cohesion- summary- > log/colcon-build.txt 2>&1; then
   cat log/colcon-build.txt; say "colcon build FAILED"; exit 1
 fi

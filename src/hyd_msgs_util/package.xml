@@ -19,6 +19,8 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <!-- bags: the recorder writes and hyd_bag reads them with rosbags (PyPI; no rosbag2 needed) -->
+  <exec_depend>python3-rosbags</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -7,9 +7,9 @@
    loop -- for `--seconds`; published vs recorded per k = 1..4.
 2. Analysis time: a synthetic `--minutes` bag of 1 kHz signals as the graph records them -- the
    sample, ground truth and pump command batches, 20 rows per message at 50 Hz -- is written
-   with rosbags; `hyd_bag summary`'s work (read + decode + the rows of the batches + summary) is
-   timed against a bare rosbags AnyReader iteration that deserialises the same messages, in the
-   same run (CPU time, best of 2).
+   with rosbags; `hyd_bag summary`'s work (one pass: read, the batches' rows decoded into numpy,
+   the summary) is timed against a bare rosbags AnyReader iteration that deserialises the same
+   messages, in the same run (CPU time, best of 2).
 `--short`: 1 s, k = 1 and a 6 s bag (the default test run checks that the script works).
 """
 from __future__ import annotations
@@ -74,7 +74,7 @@ def headroom(seconds: float, k_max: int) -> None:
         sent = int(pub.stdout.split()[1]) if pub.stdout.startswith("published") else -1
         bag = next(p for p in out.iterdir() if p.is_dir())
         data = read(bag)
-        got = [len(data.messages.get(t.name, [])) for t in TOPICS[:k]]
+        got = [data.count(t.name) for t in TOPICS[:k]]
         lost = sum(sent - x for x in got)
         print(f"  k = {k}: published {sent} per topic ({sent / seconds:.0f} Hz), recorded "
               f"{got}, lost {lost} ({100.0 * lost / max(sent * k, 1):.2f} %)", flush=True)
@@ -84,7 +84,7 @@ def headroom(seconds: float, k_max: int) -> None:
 def analysis_ratio(minutes: float) -> None:
     print(f"2. analysis of a {minutes:g}-minute 1 kHz bag against a bare rosbags iteration")
     from rosbags.highlevel import AnyReader
-    from hyd_msgs_util.bag_analysis import summary
+    from hyd_msgs_util.bag_summary import summary
     from hyd_msgs_util.bag_reader import read
     from hyd_msgs_util import messages
     from hyd_msgs_util.sample import GROUND_TRUTH_CHANNELS, SAMPLE_CHANNELS
@@ -117,11 +117,11 @@ def analysis_ratio(minutes: float) -> None:
                 c += 1
         return c
 
-    def ours() -> int:
-        d = read(bag)
+    def ours() -> int:   # what `hyd_bag summary` does (bag_cli.cmd_summary)
+        d = read(bag, keep=False)
         summary(d)
-        return sum(len(d.messages[t]) for t in (contract.SAMPLE.name, contract.GROUND_TRUTH.name,
-                                                 contract.PUMP_VOLTAGE.name))   # rows
+        return sum(d.count(t) for t in (contract.SAMPLE.name, contract.GROUND_TRUTH.name,
+                                        contract.PUMP_VOLTAGE.name))   # rows
 
     best = {}
     for name, fn in (("bare rosbags", bare), ("hyd_bag summary", ours)) * 2:

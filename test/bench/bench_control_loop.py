@@ -194,9 +194,10 @@ def bare_setup(roles, seconds: float, env) -> tuple[dict, dict]:
 def graph_setup(seconds: float, env) -> tuple[dict, dict]:
     import rclpy
 
-    from hyd_backstepping.experiment import RigSession
-    from hyd_backstepping.graph_spec import graph_nodes
-    from hyd_backstepping.main_job import LOAD_PRESSURE, start_node
+    from hyd_backstepping.experiments.session import RigSession
+    from hyd_backstepping.graph.spec import graph_nodes
+    from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE
+    from hyd_backstepping.graph.start import start_node
     from hyd_msgs_util.launcher import ProcessGroup
     rclpy.init()
     try:
@@ -261,9 +262,10 @@ def run_tracking(names, full: bool, latency_s: float = 0.0):
     after them -- (figures, shares) -- else None."""
     import rclpy
 
-    from hyd_backstepping.experiment import RigSession
-    from hyd_backstepping.main_job import LOAD_PRESSURE, start_graph
-    from hyd_backstepping.trajectories import load_trajectory_file
+    from hyd_backstepping.experiments.session import RigSession
+    from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE
+    from hyd_backstepping.graph.start import start_graph
+    from hyd_backstepping.reference.trajectories import load_trajectory_file
     from hyd_msgs_util import contract
     from hyd_msgs_util.config_files import config_path
     from hyd_msgs_util.launcher import ProcessGroup, param_args

@@ -225,11 +225,11 @@ def main() -> int:
     ap.add_argument("--skip-node", action="store_true")
     ap.add_argument("--baseline-publisher", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--short", action="store_true",
-                    help="2 s of model, 0.5 s against LSODA, 1 s of the node: does it work")
+                    help="1 s of model, 0.25 s against LSODA, 1 s of the node: does it work")
     opts = ap.parse_args()
     if opts.baseline_publisher:
         return baseline_publisher()
-    rtf_s, lsoda_n, repeats = (2.0, 500, 1) if opts.short else (20.0, 2000, 3)
+    rtf_s, lsoda_n, repeats = (1.0, 250, 1) if opts.short else (20.0, 2000, 3)
     if opts.short:
         opts.node_seconds = 1.0
     print(f"hyd-rig plant benchmark  ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores, "

@@ -10,27 +10,24 @@ Without a result file it runs the sweep on the simulator itself (no ROS, realist
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from hyd_backstepping import identification_result as result_file  # noqa: E402
-from hyd_backstepping.identification import IdentificationSettings  # noqa: E402
-from hyd_plant_sim.linearisation import linearise, phase_crossover  # noqa: E402
-from hyd_plant_sim.rig_params import default_rig_params  # noqa: E402
+from hyd_backstepping.identification import result as result_file
+from hyd_backstepping.identification.on_simulator import run_sweep
+from hyd_backstepping.identification.sweep import IdentificationSettings
+from hyd_plant_sim.linearisation import linearise, phase_crossover
+from hyd_plant_sim.rig_params import default_rig_params
 
 
 def sweep_here(positions=None) -> dict:
-    from test_relay_identification import _run_sweep
     t0 = time.process_time()
     settings = IdentificationSettings() if positions is None else IdentificationSettings(
         positions=tuple(positions))
-    sweep, *_ = _run_sweep(settings)
+    sweep, *_ = run_sweep(settings)
     print(f"(sweep run here: {sweep.rig_time:.1f} s rig time in {time.process_time() - t0:.1f} s CPU)")
     return result_file.to_dict(sweep.s, sweep.results, sweep.fits(), sweep.rig_time, sweep.state,
                                sweep.reason)

@@ -14,8 +14,9 @@ resident memory (VmRSS) of each node process is sampled. Afterwards the bag is r
 - memory: RSS growth of each node between the end of minute 1 (imports, DDS discovery and
   buffers settled) and the end; growth beyond --rss-bound-mb fails the soak.
 Prints a table, writes soak.json and soak.png (RSS and latency over time) to --out, exits 1 if
-a bound is broken. All-stops are counted and reset, as an operator would; they are a figure,
-not a failure. `--short`: 5 s (the default test run checks that the script works; the RSS
+a bound is broken. Timing all-stops (a watchdog, the sample timeout: a stall of the machine)
+are counted by cause code and reset, as an operator would; they are a figure, not a failure.
+Any other all-stop ends the soak (the session does not reset what it did not expect). `--short`: 3 s (the default test run checks that the script works; the RSS
 growth needs minute 1 and is not judged then).
 """
 from __future__ import annotations
@@ -23,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import sys
 import time
 from pathlib import Path
@@ -31,14 +31,19 @@ from pathlib import Path
 import numpy as np
 import rclpy
 
-from hyd_backstepping.experiment import RigSession, SessionError
-from hyd_backstepping.graph_spec import graph_nodes, with_params
-from hyd_backstepping.main_job import LOAD_PRESSURE, start_node
-from hyd_backstepping.reference_generator import DONE
-from hyd_backstepping.trajectories import load_trajectory_file
+from hyd_backstepping.experiments.session import RigSession
+from hyd_backstepping.experiments.errors import SessionError, UnexpectedAllStop
+from hyd_backstepping.graph.spec import graph_nodes, with_params
+from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE
+from hyd_backstepping.graph.start import start_node
+from hyd_backstepping.reference.generator import DONE
+from hyd_backstepping.reference.trajectories import load_trajectory_file
 from hyd_msgs_util import contract
 from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import ProcessGroup
+from hyd_msgs_util.stop_causes import StopCause
+
+TIMING_CAUSES = tuple(c for c in StopCause if c.timing)
 
 PERIOD_NS = 1_000_000
 TOPICS = (contract.SAMPLE_BATCH, contract.PUMP_VOLTAGE, contract.SAFETY_STATE, contract.DIAGNOSTICS)
@@ -68,9 +73,11 @@ def drive(session: RigSession, group: ProcessGroup, minutes: float, rss: dict, l
         name = names[k % len(names)]
         k += 1
         try:
-            if session.safety.get("stopped") == "True":
-                session.ensure_running()
-            start_ns = session.start_trajectory(traj[name])
+            # a timing trip (the machine stalled past a watchdog) is counted below and reset
+            # here, logged by the session; any other cause ends the soak (UnexpectedAllStop)
+            start_ns = session.start_trajectory(traj[name], reset=TIMING_CAUSES)
+        except UnexpectedAllStop:
+            raise
         except SessionError as exc:
             log(f"could not start {name}: {exc}")
             session._pause(1.0)
@@ -87,8 +94,7 @@ def drive(session: RigSession, group: ProcessGroup, minutes: float, rss: dict, l
                         f"{counts['all_stops']} all-stops; RSS " + ", ".join(
                             f"{n} {v[-1][1]:.0f}" for n, v in rss.items()) + " MiB")
             if session.safety.get("stopped") == "True":
-                # grouped by kind: the numbers (ms) dropped
-                cause = re.sub(r"[0-9.]+ ?m?s", "N ms", session.safety.get("cause", "?")).split("(")[0].strip()
+                cause = session.stop_code.value   # grouped by kind
                 counts["all_stops"] += 1
                 counts["causes"][cause] = counts["causes"].get(cause, 0) + 1
                 session._pause(0.2)
@@ -161,12 +167,12 @@ def main(argv=None) -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--out", default="log/soak")
     ap.add_argument("--composed", action="store_true")
-    ap.add_argument("--short", action="store_true", help="5 s: does it work")
+    ap.add_argument("--short", action="store_true", help="3 s: does it work")
     ap.add_argument("--rss-bound-mb", type=float, default=20.0,
                     help="largest accepted RSS growth of a node from minute 1 to the end [MiB]")
     opts = ap.parse_args(argv)
     if opts.short:
-        opts.minutes = 5.0 / 60.0
+        opts.minutes = 3.0 / 60.0
     out = Path(opts.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()

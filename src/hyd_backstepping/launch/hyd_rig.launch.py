@@ -4,7 +4,7 @@
         [composed:=true] [controller:=backstepping|pid|identification] [record:=<dir>]
         [params_file:=<your overrides.yaml>] [config_dir:=<dir with config/*.yaml>]
 
-Starts the nodes hyd_backstepping.graph_spec.graph_nodes lists -- the same ones, with the same
+Starts the nodes hyd_backstepping.graph.spec.graph_nodes lists -- the same ones, with the same
 parameters, as the process launcher `ros2 run hyd_backstepping graph` (which needs no launch
 tools). Each node reads its defaults from the config files (share/hyd_msgs_util/config/, or
 `config_dir`); `params_file` (ROS parameter-file format) overrides them for every node it names.
@@ -16,7 +16,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironment
 from launch.substitutions import EnvironmentVariable, LaunchConfiguration
 from launch_ros.actions import Node
 
-from hyd_backstepping.graph_spec import graph_nodes
+from hyd_backstepping.graph.spec import graph_nodes
 
 ARGUMENTS = {
     "lockstep": ("false", "simulated time: the plant advances one period per command"),

@@ -1,4 +1,6 @@
-"""ROS parameter definitions of the I/O map (`io.*`, config/io_bridge.yaml), read-only."""
+"""ROS parameter definitions of the I/O map (`io.*`, config/io_bridge.yaml), read-only. The
+inputs' converter and gains and the encoder are the sensors' (hyd_msgs_util.sensor_params,
+config/sensors.yaml), shared with the simulated rig."""
 from __future__ import annotations
 
 from hyd_msgs_util.ros_params import ParamDef
@@ -15,12 +17,6 @@ def io_param_defs() -> list[ParamDef]:
         ParamDef("io.modbus.timeout_s", "transaction timeout", "s", 0.001, 10.0, **ro),
         ParamDef("io.registers.inputs", "first input register", "", 0, 65000, kind=int, **ro),
         ParamDef("io.registers.outputs", "first output register", "", 0, 65000, kind=int, **ro),
-        ParamDef("io.adc_counts_per_unit", "converter counts per unit (+-10 V)", "", 1, 1 << 20,
-                 kind=int, **ro),
-        ParamDef("io.encoder_m_per_count", "encoder resolution", "m", 1e-9, 1e-2, **ro),
-        ParamDef("io.gains.pressure_bar_per_unit", "pressure input gain (T11)", "bar/unit", 1.0,
-                 1000.0, **ro),
-        ParamDef("io.gains.z_act_mm_per_unit", "z_act input gain (T11)", "mm/unit", 0.1, 100.0, **ro),
         ParamDef("io.gains.control_unit_per_volt", "pump valve output gain (T11)", "unit/V", 1e-3,
                  10.0, **ro),
         ParamDef("io.gains.load_unit_per_bar", "desired load output gain (T11)", "unit/bar", 1e-5,

@@ -12,7 +12,7 @@ later sees it). Every event goes to the log and /diagnostics with its reason. Lo
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Mapping
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -22,58 +22,56 @@ from std_msgs.msg import String, UInt8, UInt8MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from hyd_msgs_util import contract, diagnostics, messages
-from hyd_msgs_util.node_main import run_node
-from hyd_msgs_util.loop_params import LOOP_CONFIG, RATE_DEF, REALTIME_CONFIG, REALTIME_DEFS
-from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
+from hyd_msgs_util.node_main import paced_by_the_simulator, run_node
+from hyd_msgs_util.loop_params import LOOP_CONFIG, REALTIME_CONFIG
+from hyd_msgs_util.ros_params import ParameterBinder
 from hyd_msgs_util.series_publisher import SeriesPublisher
-from hyd_msgs_util.units import PA_PER_BAR
+from hyd_msgs_util.stop_causes import StopCause
+from hyd_msgs_util.text_topics import decode_stop_request
+from hyd_msgs_util.units import NS_PER_S, PA_PER_BAR
 from hyd_msgs_util.valve_mode_params import valve_mode_param_defs
 from hyd_msgs_util.valve_modes import MODE_NUMBERS, pattern_to_str, table_from_parameters
 
-from .selector import Actuation, SafetyLimits, Selector
+from .selector import Actuation, Selector
+from .selector_params import PARAM_DEFS, limits_from
 
-NODE_NAME = "selector"
+NODE_NAME = contract.SELECTOR_NODE
 WATCHDOG_TIMER_S = 0.01
 """The watchdogs' timer period when no sample comes to judge them (a trip up to this late)."""
 CONFIG_FILES = ("valve_modes.yaml", LOOP_CONFIG, REALTIME_CONFIG, "selector.yaml")
-
-PARAM_DEFS = (
-    ParamDef("safety.u_max", "pump valve range", "V", 0.1, 100.0, read_only=True),
-    ParamDef("safety.watchdog_s", "controller command older than this trips", "s", 1e-3, 10.0,
-             read_only=True),
-    ParamDef("safety.sample_timeout_s", "no sample for this long trips", "s", 1e-3, 10.0,
-             read_only=True),
-    ParamDef("safety.wall_watchdog_s", "the watchdogs in wall time (simulated time may stop)", "s",
-             0.01, 60.0, read_only=True),
-    ParamDef("safety.pressure_limit", "system pressure limit: any pressure above trips", "Pa",
-             1e5, 3.5e7, read_only=True),
-    ParamDef("safety.manual_switch_limit", "manual -> automatic only within this difference", "V",
-             0.0, 20.0, read_only=True),
-    ParamDef("load_pressure", "load pressure setpoint", "Pa", 0.0, 250.0 * PA_PER_BAR),
-    ParamDef("initial_mode", "mode at start-up", "", 1, 5, read_only=True, kind=int),
-    ParamDef("return.start_position", "return to start stops here", "m", 0.0, 0.5),
-    ParamDef("return.tolerance", "return to start tolerance", "m", 1e-6, 0.01),
-    RATE_DEF,   # the batches of the actuator commands follow the loop's period
-    *REALTIME_DEFS,
-)
-
 
 class SelectorNode(Node):
     def __init__(self, **node_options) -> None:
         super().__init__(NODE_NAME, **node_options)
         self.params = ParameterBinder(self, (*valve_mode_param_defs(), *PARAM_DEFS), CONFIG_FILES,
+                                      validate=lambda v: limits_from(v).problem(),
                                       on_change=self._on_change)
         v = self.params.values
-        limits = SafetyLimits(u_max=v["safety.u_max"], watchdog_s=v["safety.watchdog_s"],
-                              sample_timeout_s=v["safety.sample_timeout_s"],
-                              wall_watchdog_s=v["safety.wall_watchdog_s"],
-                              pressure_limit=v["safety.pressure_limit"],
-                              manual_switch_limit=v["safety.manual_switch_limit"])
+        limits = limits_from(v)
+        # start-up: idle in mode 2 at 0 V, not latched -- nothing moves before a mode request
         self.sel = Selector(table_from_parameters(v), limits, v["load_pressure"],
-                            v["return.start_position"], v["return.tolerance"], mode=v["initial_mode"])
+                            v["return.start_position"], v["return.tolerance"])
+        self._create_interfaces(v)
+        self._create_timers(v)
+        self._sent_pattern = None
+        self._sent_load = None
+        self._stop_latency_ns = []   # request -> 0 V published, per all-stop [ns]
+        # "commands": pump commands sent; "controller_commands": the controller's received (a
+        # session waits for these to know the selector hears a newly started controller)
+        self._counts = {"commands": 0, "controller_commands": 0, "stops": 0, "resets": 0,
+                        "refused": 0, "bad_inputs": 0, "manual_timeouts": 0}
+        self._emit(Actuation(0.0, self.sel.pattern, self.sel.load_pressure, 0), force=True)
+        self._publish_state()
+        self.get_logger().info(f"selector up: mode {self.sel.mode}, load "
+                               f"{self.sel.load_pressure / PA_PER_BAR:.1f} bar, watchdog "
+                               f"{limits.watchdog_s * 1e3:.0f} ms, pressure limit "
+                               f"{limits.pressure_limit / PA_PER_BAR:.0f} bar")
+
+    def _create_interfaces(self, v: Mapping[str, Any]) -> None:
+        """Publishers, subscriptions and services (contract.py names them)."""
         self.pub_u = self.create_publisher(JointState, contract.PUMP_VOLTAGE.name, contract.PUMP_VOLTAGE.qos)
         self.u_batch = SeriesPublisher(self, contract.PUMP_VOLTAGE_BATCH, [contract.PUMP_CHANNEL],
-                                       int(round(1e9 / v["rate_hz"])))
+                                       int(round(NS_PER_S / v["rate_hz"])))
         self.pub_valves = self.create_publisher(UInt8MultiArray, contract.VALVES.name, contract.VALVES.qos)
         self.pub_load = self.create_publisher(FluidPressure, contract.LOAD_PRESSURE.name,
                                               contract.LOAD_PRESSURE.qos)
@@ -99,25 +97,25 @@ class SelectorNode(Node):
         for n in MODE_NUMBERS:
             self.create_service(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=n),
                                 lambda req, res, n=n: self._srv_mode(n, res))
+
+    def _create_timers(self, v: Mapping[str, Any]) -> None:
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # The watchdogs are judged at every sample (1 ms resolution while samples come, at no
         # cost of a message event) and by this timer when they stop; it fires even if sim time
         # stops. (A 500 Hz timer cost the loop's core a few per cent.)
         self.create_timer(WATCHDOG_TIMER_S, self._watchdog, clock=steady)
+        # Lockstep (on the simulator's time): the selector's own answers -- idle, stopped,
+        # manual, returning -- go out one period of wall time apart, as on the rig. Answered at
+        # once, the simulator and the selector answered each other flat out and starved the
+        # processes beside them (a service reply lost, seen: a 10 s wait). A forwarded
+        # controller command and an all-stop go out at once.
+        self._paced = paced_by_the_simulator(self)
+        self._pace_s = 1.0 / v["rate_hz"]
+        self._pending: Actuation | None = None
+        self._last_own = 0.0
+        self._pace_timer = self.create_timer(self._pace_s, self._send_pending, clock=steady)
+        self._pace_timer.cancel()
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-        self._sent_pattern = None
-        self._sent_load = None
-        self._stop_latency_ns = []   # request -> 0 V published, per all-stop [ns]
-        # "commands": pump commands sent; "controller_commands": the controller's received (a
-        # session waits for these to know the selector hears a newly started controller)
-        self._counts = {"commands": 0, "controller_commands": 0, "stops": 0, "resets": 0,
-                        "refused": 0, "bad_inputs": 0}
-        self._emit(Actuation(0.0, self.sel.pattern, self.sel.load_pressure, 0), force=True)
-        self._publish_state()
-        self.get_logger().info(f"selector up: mode {self.sel.mode}, load "
-                               f"{self.sel.load_pressure / PA_PER_BAR:.1f} bar, watchdog "
-                               f"{limits.watchdog_s * 1e3:.0f} ms, pressure limit "
-                               f"{limits.pressure_limit / PA_PER_BAR:.0f} bar")
 
     # ------------------------------------------------------------------ plumbing
     def _now(self) -> int:
@@ -146,6 +144,9 @@ class SelectorNode(Node):
             if ev.kind == "stop":
                 self._counts["stops"] += 1
                 self.get_logger().error(ev.text)
+            elif ev.kind == "manual_stale":
+                self._counts["manual_timeouts"] += 1
+                self.get_logger().error(ev.text)
             elif ev.kind == "refused":
                 self._counts["refused"] += 1
                 self.get_logger().warning(ev.text)
@@ -156,9 +157,9 @@ class SelectorNode(Node):
         if changed:
             self._publish_state()
 
-    def _stop(self, cause: str) -> None:
+    def _stop(self, cause: str, code: StopCause = StopCause.REQUEST) -> None:
         t0 = time.monotonic_ns()
-        self._emit(self.sel.all_stop(cause))
+        self._emit(self.sel.all_stop(cause, code))
         self._stop_latency_ns.append(time.monotonic_ns() - t0)
 
     def _on_change(self, changed: dict[str, Any]) -> None:
@@ -176,18 +177,38 @@ class SelectorNode(Node):
             s = messages.sample_from_bytes(data)
         except messages.MessageError as exc:
             self._counts["bad_inputs"] += 1
-            self._stop(str(exc))  # "bad sample: <why>"
+            self._stop(str(exc), StopCause.BAD_INPUT)  # "bad sample: <why>"
             return
         now, wall = self._now(), time.monotonic()
-        self._emit(self.sel.on_sample(s, now, wall))
+        own = not self.sel.forwarding
+        was_stopped = self.sel.stopped
+        act = self.sel.on_sample(s, now, wall)
+        if (act is not None and self._paced and own and self.sel.stopped == was_stopped
+                and wall - self._last_own < self._pace_s):
+            self._pending = act      # the newest own answer goes out when its period is up
+            self._pace_timer.reset()
+        else:
+            if act is not None and own:
+                self._last_own = wall
+            self._emit(act)
         self._emit(self.sel.tick(now, wall))
+
+    def _send_pending(self) -> None:
+        self._pace_timer.cancel()
+        act, self._pending = self._pending, None
+        if act is None or self.sel.forwarding:
+            return  # a mode request since has answered the sample (its Actuation went out)
+        self._last_own = time.monotonic()
+        # the state may have changed meanwhile (a stop, the manual command): what holds now
+        self._emit(Actuation(self.sel._u_now(), self.sel.pattern, self.sel.load_pressure,
+                             act.stamp_ns))
 
     def _on_controller(self, data: bytes) -> None:
         try:
             stamp, u = messages.pump_voltage_from_bytes(data)
         except messages.MessageError as exc:
             self._counts["bad_inputs"] += 1
-            self._stop(f"bad controller command: {exc}")
+            self._stop(f"bad controller command: {exc}", StopCause.BAD_INPUT)
             return
         self._counts["controller_commands"] += 1
         self._emit(self.sel.on_controller(stamp, u, self._now(), time.monotonic()))
@@ -197,24 +218,29 @@ class SelectorNode(Node):
             _, u = messages.pump_voltage_from_msg(msg)
         except messages.MessageError as exc:
             self._counts["bad_inputs"] += 1
-            self._stop(f"bad manual command: {exc}")
+            self._stop(f"bad manual command: {exc}", StopCause.BAD_INPUT)
             return
-        _, act = self.sel.on_manual(u)
+        _, act = self.sel.on_manual(u, time.monotonic())
         self._emit(act)
         self._flush_events()
 
     def _on_mode_request(self, msg: UInt8) -> None:
-        _, act = self.sel.request_mode(int(msg.data))
+        _, act = self.sel.request_mode(int(msg.data), self._now(), time.monotonic())
         self._emit(act)
         self._flush_events()
 
     def _on_stop_request(self, msg: String) -> None:
-        self._stop(f"requested on {contract.ALL_STOP_REQUEST.name}: {msg.data or '(no cause given)'}")
+        # The topic is transient local: a selector that starts while a request is kept on it
+        # latches with that request's cause. That is on purpose (a stop request is never
+        # dropped) and harmless -- a latched selector is in mode 2 at 0 V like an idle one, and
+        # a deliberate reset clears it.
+        self._stop(f"requested on {contract.ALL_STOP_REQUEST.name}: {decode_stop_request(msg.data)}")
 
     def _watchdog(self) -> None:
         act = self.sel.tick(self._now(), time.monotonic())
         if act is not None:
             self._emit(act)
+        self._flush_events()  # e.g. the manual dead-man while stopped: no Actuation, an event
         self.u_batch.poll()
 
     # ------------------------------------------------------------------ services
@@ -224,14 +250,12 @@ class SelectorNode(Node):
         return response
 
     def _srv_reset(self, request, response):
-        reason = self.sel.reset(self._now(), "reset service")
+        reply = self.sel.request_reset(self._now(), "reset service")
         self._flush_events()
-        response.success = not reason
-        response.message = reason or "all-stop reset; valves in mode 2 until a mode is requested"
-        if not reason:
+        if reply.changed:
             self._emit(Actuation(0.0, self.sel.pattern, self.sel.load_pressure,
                                  self.sel.last.sample.stamp_ns if self.sel.last.sample else 0))
-        return response
+        return reply.fill(response)
 
     def _srv_manual(self, request, response):
         reason = self.sel.set_manual(bool(request.data))
@@ -241,7 +265,7 @@ class SelectorNode(Node):
         return response
 
     def _srv_mode(self, n: int, response):
-        reason, act = self.sel.request_mode(n)
+        reason, act = self.sel.request_mode(n, self._now(), time.monotonic())
         self._emit(act)
         self._flush_events()
         response.success = not reason
@@ -262,7 +286,8 @@ class SelectorNode(Node):
         message = f"ALL STOP: {sel.cause}" if sel.stopped else (
             f"mode {sel.mode}{' (manual)' if sel.manual else ''}{' (returning)' if sel.returning else ''}")
         return diagnostics.status("selector: safety state", level, message, {
-            "stopped": sel.stopped, "cause": sel.cause, "mode": sel.mode,
+            "stopped": sel.stopped, "cause": sel.cause, "cause_code": sel.cause_code.value,
+            "mode": sel.mode,
             "pattern": pattern_to_str(sel.pattern), "manual": sel.manual,
             "manual_u_v": sel.u_manual, "returning": sel.returning,
             "direction": sel.direction()})
@@ -274,6 +299,7 @@ class SelectorNode(Node):
         st = self._state_status()
         lat = sorted(self._stop_latency_ns)
         st.values += [KeyValue(key=k, value=str(v)) for k, v in self._counts.items()]
+        st.values.append(KeyValue(key="fenced_controller_commands", value=str(self.sel.fenced)))
         if lat:
             st.values.append(KeyValue(key="all_stop_reaction_max_us", value=f"{lat[-1] / 1e3:.1f}"))
         self.pub_diag.publish(diagnostics.array(self.get_clock().now().to_msg(), st))

@@ -6,50 +6,50 @@ A bag path is a bag directory; the recorder's later parts `<name>_1`, `<name>_2`
 are read with it. A part that was never closed (its recorder was killed: `<part>.recording` is
 still there, or metadata.yaml is missing) is reported in `BagData.lost` with what is lost; an
 mcap part is recovered up to its last complete chunk (rosbags writes 1 MiB chunks as they fill),
-so the analysis reads up to the kill but for the last ~second or so, and says from when.
+so the analysis reads up to the kill but for the last ~second or so, and says from when
+(bag_recover.py).
 
-Batches are read as the rows they carry (`BatchRow`, shaped as the JointState a row was): since
-the per-period budget (contract), the loop topics are recorded from their `/batch` siblings and
-the reference and ground truth travel as JointTrajectory. `read` gives the rows of
-`/hyd/sample/batch` as `/hyd/sample`, of `/hyd/actuator/pump_voltage/batch` as
-`/hyd/actuator/pump_voltage`, likewise the controller's commands; a JointTrajectory
-`/hyd/reference` as one row per point (x_d, v_d, a_d), `/hyd/sim/ground_truth` as one row per
-point -- each with the receive time of its batch. A bag recorded before (JointState on all of
-these, one per sample) reads as it always did; where a bag has both a loop topic and its batches,
-the batches' rows are taken (every row, reliable) and the loop topic's own messages are not.
+One pass: `BagStream` gives every wanted message of all parts once, as CDR bytes, in receive-time
+order; `read` hands each to its topic's consumer and keeps no list of messages of the 1 kHz
+signals: a JointState topic, a batch and a JointTrajectory reference or ground truth are decoded
+straight into numpy rows (bag_rows.py), any other topic (status, progress, results, diagnostics:
+a few messages a second) is decoded and kept, or -- for `hyd_bag summary` -- only counted.
+
+Batches are read as the rows they carry: since the per-period budget (contract), the loop topics
+are recorded from their `/batch` siblings and the reference and ground truth travel as
+JointTrajectory. `read` gives the rows of `/hyd/sample/batch` as `/hyd/sample`, of
+`/hyd/actuator/pump_voltage/batch` as `/hyd/actuator/pump_voltage`, likewise the controller's
+commands; a JointTrajectory `/hyd/reference` as one row per point (x_d, v_d, a_d),
+`/hyd/sim/ground_truth` as one row per point -- each with the receive time of its batch. A bag
+recorded before (JointState on all of these, one per sample) reads as it always did; where a bag
+has both a loop topic and its batches, the batches' rows are taken (every row, reliable) and the
+loop topic's own messages are not.
 """
 from __future__ import annotations
 
+import heapq
 import re
 import struct
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Iterator, Optional, Sequence
 
+import numpy as np
+
+from .bag_data import BagData, BagError, TopicStats
+from .bag_recover import recover_mcap
+from .bag_rows import JOINT_STATE, REFERENCE_POINTS, TRAJECTORY, RowsBuilder
 from .bag_writer import OPEN_MARKER, typestore
-from .contract import BATCH_OF, GROUND_TRUTH, REFERENCE, REFERENCE_CHANNELS
+from .contract import BATCH_OF, GROUND_TRUTH, REFERENCE
+from .units import NS_PER_S, S_PER_NS
+
+__all__ = ["BagData", "BagError", "BagStream", "bag_parts", "read", "recover_mcap",
+           "segments_of_stamps", "stamp_ns"]
 
 TRAJECTORY_TYPE = "trajectory_msgs/msg/JointTrajectory"
-
-
-class BagError(ValueError):
-    """A bag that is missing, truncated, or lacks what the analysis needs (the text says which)."""
-
-
-@dataclass
-class BagData:
-    """Messages of the wanted topics: topic -> list of (receive time [ns], decoded message)."""
-
-    messages: dict = field(default_factory=dict)
-    types: dict = field(default_factory=dict)
-    parts: list = field(default_factory=list)
-    lost: list = field(default_factory=list)     # human-readable: what could not be read
-
-    def need(self, *topics: str) -> None:
-        missing = [t for t in topics if not self.messages.get(t)]
-        if missing:
-            raise BagError(f"the bag has no messages on {', '.join(missing)} "
-                           f"(it has: {', '.join(sorted(t for t, m in self.messages.items() if m)) or 'none'})")
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+PROGRESS_EVERY = 20000
+"""Messages between two progress calls."""
+_BATCH_TOPICS = {b.name: loop for loop, b in BATCH_OF.items()}
 
 
 def bag_parts(path: Path) -> list[Path]:
@@ -77,196 +77,167 @@ def _opened_ns(part: Path) -> Optional[int]:
         return None
 
 
-def read(path: Path, topics: Optional[Iterable[str]] = None,
-         progress: Optional[Callable[[int, int], None]] = None) -> BagData:
-    """Decode the messages of `topics` (None: all) from the bag at `path` and its parts.
-    `progress(done, total)` is called every 20000 messages."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.rosbag2 import ReaderError
+class BagStream:
+    """One pass over the wanted messages of a bag and its parts: iterating gives (topic, type,
+    receive time [ns], CDR bytes) in receive-time order, the closed parts' through AnyReader and
+    the never-closed parts' recovered, merged. `types` holds every wanted topic of the closed
+    parts once iteration started (with or without messages); `parts` and `lost` are complete
+    when it ended. `progress(done, total)` is called every PROGRESS_EVERY messages."""
 
-    wanted = None if topics is None else set(topics)
-    if wanted is not None:  # a loop topic wanted: its batches carry it
-        wanted |= {BATCH_OF[t].name for t in wanted if t in BATCH_OF}
-    data = BagData()
-    complete, broken = [], []
-    for part in bag_parts(path):
-        (complete if _complete(part) else broken).append(part)
-    ts = typestore()
-    if complete:
+    def __init__(self, path: Path, topics: Optional[Iterable[str]] = None,
+                 progress: Optional[Callable[[int, int], None]] = None):
+        self.path = Path(path)
+        self.wanted = None if topics is None else set(topics)
+        if self.wanted is not None:  # a loop topic wanted: its batches carry it
+            self.wanted |= {BATCH_OF[t].name for t in self.wanted if t in BATCH_OF}
+        self.progress = progress
+        all_parts = bag_parts(self.path)
+        self.complete = [p for p in all_parts if _complete(p)]
+        self.broken = [p for p in all_parts if not _complete(p)]
+        self.types: dict[str, str] = {}
+        self.parts: list[Path] = []
+        self.lost: list[str] = []
+        self.typestore = typestore()
+
+    def __iter__(self) -> Iterator[tuple[str, str, int, bytes]]:
+        lost: dict[int, str] = {}
+        sources = [self._closed()]
+        sources += [self._recovered(p, i, lost) for i, p in enumerate(self.broken)]
+        yield from (sources[0] if len(sources) == 1 else heapq.merge(*sources, key=lambda m: m[2]))
+        self.parts = self.complete + [p for p in self.broken if sorted(p.glob("*.mcap"))]
+        self.lost = [lost[i] for i in sorted(lost)]
+
+    def _closed(self) -> Iterator[tuple[str, str, int, bytes]]:
+        if not self.complete:
+            return
+        from rosbags.highlevel import AnyReader, AnyReaderError
+        from rosbags.rosbag2 import ReaderError
         try:
-            with AnyReader(complete, default_typestore=ts) as reader:
-                conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-                total = sum(c.msgcount for c in conns)
+            with AnyReader(self.complete, default_typestore=self.typestore) as reader:
+                self.typestore = reader.typestore   # with the bag's own definitions
+                conns = [c for c in reader.connections
+                         if self.wanted is None or c.topic in self.wanted]
                 for c in conns:
-                    data.types[c.topic] = c.msgtype
-                    data.messages.setdefault(c.topic, [])
+                    self.types[c.topic] = c.msgtype
+                if not conns:
+                    return   # (an empty selection would mean all of them to AnyReader)
+                total = sum(c.msgcount for c in conns)
                 done = 0
                 for conn, t, raw in reader.messages(connections=conns):
-                    data.messages[conn.topic].append((t, reader.deserialize(raw, conn.msgtype)))
+                    yield conn.topic, conn.msgtype, t, raw
                     done += 1
-                    if progress is not None and done % 20000 == 0:
-                        progress(done, total)
-        except (ReaderError, OSError, ValueError, KeyError) as exc:
-            raise BagError(f"{path}: unreadable bag ({type(exc).__name__}: {exc})") from exc
-        data.parts += complete
-    for part in broken:
+                    if self.progress is not None and done % PROGRESS_EVERY == 0:
+                        self.progress(done, total)
+        except (ReaderError, AnyReaderError, OSError, ValueError, KeyError) as exc:
+            raise BagError(f"{self.path}: unreadable bag ({type(exc).__name__}: {exc})") from exc
+
+    def _recovered(self, part: Path, i: int, lost: dict) -> Iterator[tuple[str, str, int, bytes]]:
         opened = _opened_ns(part)
-        since = f" (opened at {opened * 1e-9:.3f} s)" if opened else ""
+        since = f" (opened at {opened * S_PER_NS:.3f} s)" if opened else ""
         mcaps = sorted(part.glob("*.mcap"))
         if not mcaps:
-            data.lost.append(f"{part.name}: never closed{since} and nothing recoverable "
-                             f"(sqlite3 commits at close): everything recorded in it is lost")
-            continue
-        got = 0
-        last = None
+            lost[i] = (f"{part.name}: never closed{since} and nothing recoverable "
+                       f"(sqlite3 commits at close): everything recorded in it is lost")
+            return
+        got, last = 0, None
         for topic, msgtype, t, raw in recover_mcap(mcaps[0]):
-            if wanted is not None and topic not in wanted:
+            if self.wanted is not None and topic not in self.wanted:
                 continue
-            data.types[topic] = msgtype
-            data.messages.setdefault(topic, []).append((t, ts.deserialize_cdr(raw, msgtype)))
+            self.types.setdefault(topic, msgtype)
             got += 1
             last = t if last is None or t > last else last
+            yield topic, msgtype, t, raw
         if got:
-            data.lost.append(f"{part.name}: never closed{since}; recovered {got} messages up to "
-                             f"{last * 1e-9:.3f} s (receive time); what was recorded after that "
-                             f"is lost")
+            lost[i] = (f"{part.name}: never closed{since}; recovered {got} messages up to "
+                       f"{last * S_PER_NS:.3f} s (receive time); what was recorded after that is lost")
         else:
-            data.lost.append(f"{part.name}: never closed{since}; no complete chunk reached the "
-                             f"disk: everything recorded in it is lost")
-        data.parts.append(part)
-    for msgs in data.messages.values():
-        msgs.sort(key=lambda m: m[0])
-    _rows_of_batches(data)
+            lost[i] = (f"{part.name}: never closed{since}; no complete chunk reached the disk: "
+                       f"everything recorded in it is lost")
+
+
+def _row_kind(topic: str, msgtype: str) -> Optional[str]:
+    """How a topic's messages become rows (bag_rows), or None: kept as messages."""
+    if msgtype == JOINT_STATE_TYPE:
+        return JOINT_STATE
+    if msgtype == TRAJECTORY_TYPE:
+        if topic == REFERENCE.name:
+            return REFERENCE_POINTS
+        if topic == GROUND_TRUTH.name or topic in _BATCH_TOPICS:
+            return TRAJECTORY
+    return None
+
+
+def read(path: Path, topics: Optional[Iterable[str]] = None,
+         progress: Optional[Callable[[int, int], None]] = None, keep: bool = True) -> BagData:
+    """The messages of `topics` (None: all) of the bag at `path` and its parts, in one pass (see
+    the module docstring). `keep=False`: the topics that are not rows are only counted.
+    `progress(done, total)` is called every PROGRESS_EVERY messages."""
+    from rosbags.highlevel import AnyReaderError
+    stream = BagStream(path, topics, progress)
+    stats: dict[str, TopicStats] = {}
+    sinks: dict[str, object] = {}
+    try:
+        for topic, msgtype, t, raw in stream:
+            st = stats.get(topic)
+            if st is None:
+                st = stats[topic] = TopicStats()
+                kind = _row_kind(topic, msgtype)
+                sinks[topic] = (RowsBuilder(kind) if kind else [] if keep else None)
+            st.add(t)
+            sink = sinks[topic]
+            if type(sink) is list:
+                sink.append((t, stream.typestore.deserialize_cdr(raw, msgtype)))
+            elif sink is not None:
+                sink.add(t, raw)
+        return _assemble(stream, stats, sinks)
+    except (AnyReaderError, ValueError, KeyError, IndexError, struct.error) as exc:
+        if isinstance(exc, BagError):
+            raise
+        raise BagError(f"{path}: unreadable bag ({type(exc).__name__}: {exc})") from exc
+
+
+def _assemble(stream: BagStream, stats: dict, sinks: dict) -> BagData:
+    """BagData of what the consumers collected; the batches' rows under the loop topics."""
+    data = BagData(parts=stream.parts, lost=stream.lost, types=dict(stream.types))
+    for topic in stream.types:
+        data.stats[topic] = stats.get(topic, TopicStats())
+    for topic, sink in sinks.items():
+        if isinstance(sink, list):
+            data.decoded[topic] = sorted(sink, key=lambda m: m[0]) if _unsorted(sink) else sink
+        elif sink is not None:
+            rows = sink.finish()
+            if topic in _BATCH_TOPICS:
+                loop = _BATCH_TOPICS[topic]
+                data.rows[loop], data.stats[loop] = rows, TopicStats.of_rows(rows)
+                data.types[loop] = f"{JOINT_STATE_TYPE} (rows of {topic})"
+                continue
+            if topic in data.rows:   # a loop topic whose batches were read: theirs are taken
+                continue
+            data.rows[topic], data.stats[topic] = rows, TopicStats.of_rows(rows)
+    for topic in (GROUND_TRUTH.name, REFERENCE.name):
+        if data.types.get(topic) == TRAJECTORY_TYPE:
+            data.types[topic] = f"{TRAJECTORY_TYPE} (as rows)"
     return data
 
 
-@dataclass(frozen=True)
-class _Stamp:
-    sec: int
-    nanosec: int
-
-
-@dataclass(frozen=True)
-class _Header:
-    stamp: _Stamp
-
-
-@dataclass(frozen=True)
-class BatchRow:
-    """One row of a batch, shaped as the JointState it stands for (header.stamp, name, position)."""
-
-    header: _Header
-    name: tuple
-    position: tuple
-
-
-def _row(stamp_ns: int, names, values) -> BatchRow:
-    return BatchRow(_Header(_Stamp(*divmod(int(stamp_ns), 1_000_000_000))), tuple(names),
-                    tuple(float(v) for v in values))
-
-
-def _points(msg):
-    """(absolute stamp [ns], point) of a JointTrajectory as rosbags decodes it."""
-    t0 = stamp_ns(msg)
-    for p in msg.points:
-        yield t0 + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec, p
-
-
-def _rows_of_batches(data: BagData) -> None:
-    """Batches -> rows under the per-sample topic names (see module docstring)."""
-    for loop_topic, batch in BATCH_OF.items():
-        msgs = data.messages.get(batch.name)
-        if not msgs:
-            continue
-        data.messages[loop_topic] = [(t, _row(st, m.joint_names, p.positions))
-                                     for t, m in msgs for st, p in _points(m)]
-        data.types[loop_topic] = f"sensor_msgs/msg/JointState (rows of {batch.name})"
-    for topic in (GROUND_TRUTH.name, REFERENCE.name):
-        if data.types.get(topic) != TRAJECTORY_TYPE:
-            continue
-        if topic == REFERENCE.name:
-            rows = [(t, _row(st, REFERENCE_CHANNELS[:3], (p.positions[0], p.velocities[0],
-                                                            p.accelerations[0])))
-                    for t, m in data.messages[topic] for st, p in _points(m)
-                    if len(p.positions) and len(p.velocities) and len(p.accelerations)]
-        else:
-            rows = [(t, _row(st, m.joint_names, p.positions))
-                    for t, m in data.messages[topic] for st, p in _points(m)]
-        data.messages[topic] = rows
-        data.types[topic] = f"{TRAJECTORY_TYPE} (as rows)"
-
-
-def recover_mcap(path: Path) -> Iterator[tuple[str, str, int, bytes]]:
-    """(topic, type, log time [ns], CDR bytes) of every message in the complete chunks of an mcap
-    file that was never finished (no summary, no footer). Stops at the first truncated record."""
-    blob = Path(path).read_bytes()
-    if not blob.startswith(b"\x89MCAP0\r\n"):
-        return  # empty or cut inside the header: nothing reached the disk
-    schemas: dict[int, str] = {}
-    channels: dict[int, tuple[str, str]] = {}
-
-    def records(buf: bytes, pos: int, end: int):
-        while pos + 9 <= end:
-            op = buf[pos]
-            (size,) = struct.unpack_from("<Q", buf, pos + 1)
-            if pos + 9 + size > end:
-                return  # truncated: the recorder died while writing this record
-            yield op, buf[pos + 9:pos + 9 + size]
-            pos += 9 + size
-
-    def string(buf: bytes, pos: int) -> tuple[str, int]:
-        (n,) = struct.unpack_from("<I", buf, pos)
-        return buf[pos + 4:pos + 4 + n].decode(), pos + 4 + n
-
-    def inner(op: int, rec: bytes):
-        if op == 0x03:                     # schema: id, name, encoding, data
-            (sid,) = struct.unpack_from("<H", rec, 0)
-            schemas[sid], _ = string(rec, 2)
-        elif op == 0x04:                   # channel: id, schema id, topic, encoding, metadata
-            cid, sid = struct.unpack_from("<HH", rec, 0)
-            topic, _ = string(rec, 4)
-            channels[cid] = (topic, schemas.get(sid, ""))
-        elif op == 0x05:                   # message: channel, sequence, log time, publish time
-            cid, _, log_time, _ = struct.unpack_from("<HIQQ", rec, 0)
-            if cid in channels:
-                topic, msgtype = channels[cid]
-                return topic, msgtype, log_time, bytes(rec[22:])
-        return None
-
-    for op, rec in records(blob, 8, len(blob)):
-        if op == 0x06:                     # chunk: start, end, size, crc, compression, data
-            pos = 28
-            compression, pos = string(rec, pos)
-            (clen,) = struct.unpack_from("<Q", rec, pos)
-            body = rec[pos + 8:pos + 8 + clen]
-            if compression:
-                from rosbags.rosbag2.storage_mcap import decompress
-                (usize,) = struct.unpack_from("<Q", rec, 16)
-                body = decompress(body, compression, usize, 0)
-            for iop, irec in records(body, 0, len(body)):
-                got = inner(iop, irec)
-                if got:
-                    yield got
-        else:
-            got = inner(op, rec)
-            if got:
-                yield got
+def _unsorted(msgs: list) -> bool:
+    return any(msgs[i][0] < msgs[i - 1][0] for i in range(1, len(msgs)))
 
 
 def stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    return msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
 
 
 def segments_of_stamps(stamps: Sequence[int], period_ns: Optional[int] = None
                        ) -> list[tuple[int, int]]:
     """Index ranges [a, b) of runs of one sample clock: a reset sends the stamps back (lockstep)
     or -- given the period -- restarts them off the period grid (real time)."""
-    out, a = [], 0
-    for i in range(1, len(stamps)):
-        d = int(stamps[i]) - int(stamps[i - 1])
-        if d < 0 or (period_ns and d % period_ns):
-            out.append((a, i))
-            a = i
-    if stamps:
-        out.append((a, len(stamps)))
-    return out
+    s = np.asarray(stamps, dtype=np.int64)
+    if len(s) == 0:
+        return []
+    d = np.diff(s)
+    cut = d < 0
+    if period_ns:
+        cut |= (d % period_ns) != 0
+    bounds = [0] + (np.flatnonzero(cut) + 1).tolist() + [len(s)]
+    return list(zip(bounds[:-1], bounds[1:]))

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
+from .units import NS_PER_S
+
 STORAGES = ("mcap", "sqlite3")
 OPEN_MARKER = ".recording"
 """`<part>.recording` next to a part being written; left behind by a recorder that was killed."""
@@ -118,7 +120,7 @@ class SplitBagWriter:
         if self.max_bytes and self._part_bytes >= self.max_bytes:
             return True
         return bool(self.max_duration_s and
-                    timestamp_ns - self._part_start_ns >= self.max_duration_s * 1e9)
+                    timestamp_ns - self._part_start_ns >= self.max_duration_s * NS_PER_S)
 
     def _close_part(self) -> None:
         if self._writer is not None:

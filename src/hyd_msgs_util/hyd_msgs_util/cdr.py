@@ -25,6 +25,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Sequence
 
+from .units import NS_PER_S
+
 CDR_BE, CDR_LE = b"\x00\x00", b"\x00\x01"
 _U32 = struct.Struct("<I")
 
@@ -54,7 +56,7 @@ class _Writer:
 
     def stamp(self, t_ns: int) -> None:
         self.pad(4)
-        self.buf += struct.pack("<iI", *divmod(int(t_ns), 1_000_000_000))
+        self.buf += struct.pack("<iI", *divmod(int(t_ns), NS_PER_S))
 
     def string(self, text: str) -> None:
         data = text.encode() + b"\x00"
@@ -96,7 +98,7 @@ def encode_joint_state(stamp_ns: int, names: Sequence[str], values: Sequence[flo
     if len(names) != len(values):
         raise CdrError(f"{len(names)} names but {len(values)} values")
     fixed, pad = _joint_state_template(frame_id, tuple(names))
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    sec, nsec = divmod(int(stamp_ns), NS_PER_S)
     n = len(values)
     if n == 0:
         pad = 0
@@ -136,7 +138,7 @@ def encode_joint_trajectory(stamp_ns: int, joint_names: Sequence[str],
                 buf += struct.pack(f"<{n}d", *seq)
         if p.time_from_start_ns < 0:
             raise CdrError("time_from_start must not be negative")
-        buf += struct.pack("<iI", *divmod(p.time_from_start_ns, 1_000_000_000))
+        buf += struct.pack("<iI", *divmod(p.time_from_start_ns, NS_PER_S))
     return w.payload()
 
 
@@ -160,7 +162,7 @@ class _Reader:
         self.pos = _align(self.pos, 4)
         sec, nsec = struct.unpack_from(self.e + "iI", self.body, self.pos)
         self.pos += 8
-        return sec * 1_000_000_000 + nsec
+        return sec * NS_PER_S + nsec
 
     def string(self) -> str:
         n = self.u32()
@@ -242,7 +244,7 @@ def decode_joint_trajectory(data: bytes) -> tuple[int, tuple[str, ...], list[Tra
             pos += 8
             if sec < 0:
                 raise CdrError(f"a point's time_from_start is negative ({sec} s)")
-            points.append(TrajectoryPoint(sec * 1_000_000_000 + nsec, *seqs))
+            points.append(TrajectoryPoint(sec * NS_PER_S + nsec, *seqs))
     except (struct.error, UnicodeDecodeError) as exc:
         raise CdrError(f"not a serialized JointTrajectory ({exc})") from None
     return stamp, names, points

@@ -117,15 +117,18 @@ DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", COMMA
                     "status[]: one entry per node, 1 Hz", "every node")
 
 MANUAL_COMMAND = Topic("/hyd/manual/pump_voltage", "sensor_msgs/msg/JointState", COMMAND_QOS,
-                       "name/position: u_pump [V]: the operator's manual pump command", "operator panel")
+                       "name/position: u_pump [V]: the operator's manual pump command, repeated at "
+                       "least every safety.manual_timeout_s (dead-man; a panel sends it every 0.1 s)",
+                       "operator panel")
 MODE_REQUEST = Topic("/hyd/selector/mode_request", "std_msgs/msg/UInt8", COMMAND_QOS,
                      "data: working mode 1..5 (seed 000 Table 6)", "operator panel / experiments")
 ALL_STOP_REQUEST = Topic("/hyd/safety/all_stop_request", "std_msgs/msg/String", LATCHED_QOS,
                          "data: the cause; every message is one all-stop request",
                          "anyone (panels, the I/O bridge, supervisors)")
 SAFETY_STATE = Topic("/hyd/safety/state", "diagnostic_msgs/msg/DiagnosticStatus", LATCHED_QOS,
-                     "level ERROR while an all-stop is latched; message = its cause; values: mode, "
-                     "manual, stopped, returning", "selector")
+                     "level ERROR while an all-stop is latched; message = its cause; values: stopped, "
+                     "cause, cause_code (stop_causes.StopCause: match this, not the text), mode, "
+                     "manual, returning", "selector")
 
 IDENTIFICATION_PROGRESS = Topic("/hyd/identification/progress", "std_msgs/msg/String", LATCHED_QOS,
                                 "data: 'position i of N (x mm): move|rest|relay, k cycles', "
@@ -168,6 +171,27 @@ PID_LOAD_TUNING_SERVICE = "/hyd/pid/load_tuning"
 
 SELECTOR_RETURN_SERVICE = "/hyd/selector/return_to_start"
 """std_srvs/srv/Trigger: run the cylinder back with mode 3 and stop at the start position."""
+IO_ZERO_ENCODER_SERVICE = "/hyd/io/zero_encoder"
+"""std_srvs/srv/Trigger: the I/O bridge takes the present position as x = 0 (stored offset)."""
+
+# Every service is idempotent: asking for the state that holds already succeeds (changing
+# nothing), so a request repeated after a lost reply gets the first one's answer.
+SERVICES: tuple[str, ...] = (
+    SIM_RESET_SERVICE, REFERENCE_START_SERVICE, REFERENCE_STOP_SERVICE, SELECTOR_ALL_STOP_SERVICE,
+    SELECTOR_RESET_SERVICE, SELECTOR_MANUAL_SERVICE, *(SELECTOR_MODE_SERVICE.format(n=n) for n in range(1, 6)),
+    IDENTIFICATION_START_SERVICE, IDENTIFICATION_ABORT_SERVICE, PID_LOAD_TUNING_SERVICE,
+    SELECTOR_RETURN_SERVICE, IO_ZERO_ENCODER_SERVICE)
+
+# Node names: each node names itself from here; sessions, jobs and tests address it by these.
+SIMULATOR_NODE = "plant_sim"          # hyd_plant_sim simulator (and the virtual rig behind Modbus)
+SCRIPTED_INPUT_NODE = "scripted_input"
+SELECTOR_NODE = "selector"
+IO_BRIDGE_NODE = "io_bridge"
+REFERENCE_NODE = "reference"
+BACKSTEPPING_NODE = "backstepping_controller"
+PID_NODE = "pid_controller"
+IDENTIFICATION_NODE = "relay_identification"
+RECORDER_NODE = "recorder"
 
 REFERENCE_CHANNELS = ("x_d", "v_d", "a_d", "j_d")
 """Channels of a reference point, SI: m, m/s, m/s^2, m/s^3 (what a pre-chunk bag's JointState

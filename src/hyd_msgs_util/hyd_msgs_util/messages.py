@@ -15,6 +15,7 @@ from std_msgs.msg import UInt8MultiArray
 from . import cdr
 from .contract import PUMP_CHANNEL, REFERENCE_JOINT
 from .sample import GROUND_TRUTH_CHANNELS, MeasuredSample, SampleError, sample_from_channels
+from .units import NS_PER_S
 from .valve_modes import Pattern, ValveModeError, validate_pattern
 
 
@@ -24,13 +25,13 @@ class MessageError(ValueError):
 
 def time_from_ns(t_ns: int) -> Time:
     """builtin_interfaces/Time from integer nanoseconds (t >= 0)."""
-    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    sec, nsec = divmod(int(t_ns), NS_PER_S)
     return Time(sec=sec, nanosec=nsec)
 
 
 def ns_from_time(t: Time) -> int:
     """Integer nanoseconds from builtin_interfaces/Time."""
-    return t.sec * 1_000_000_000 + t.nanosec
+    return t.sec * NS_PER_S + t.nanosec
 
 
 # ----------------------------------------------------------------------------- measured sample

@@ -11,7 +11,15 @@ work, and at a real-time priority they would starve the processes still starting
 
 Every thread of the process is raised (the middleware's receive threads deliver the samples; a
 FIFO main thread behind a normal-priority receive thread would gain nothing), and threads
-started later inherit the policy. The loop's processes are also pinned to one CPU
+started later inherit the policy -- all but one: Fast DDS's asynchronous writer thread
+(`dds.asyn.*`, re-sends and late joiners of reliable writers) stays at the normal priority
+(SPINNING_THREADS). When the writer it serves is locked by another thread it retries at once,
+in a loop (its flow controller's try_lock), instead of sleeping. At SCHED_FIFO on the loop's
+core nothing of the same priority could then run -- not the thread that holds the lock, nor
+any other loop process on that core -- and the loop stopped until the holder got the CPU back
+(seen: a selector's dds.asyn thread at 100 % of core 1 for minutes, its main thread and the
+controller's runnable and never run; the graph's 0.2-0.3 s stalls at start-up). At the normal
+priority every FIFO thread preempts it, the holder first. The loop's processes are also pinned to one CPU
 (`cpu_affinity`, as ros2_control's): the loop is a chain -- sample, command, actuator command --
 with nothing to run in parallel, and at a real-time priority the scheduler otherwise pushes its
 threads from core to core at every wake-up (measured here: ~1200 migrations a second per
@@ -81,11 +89,32 @@ def _rtprio_limit() -> str:
         return "unknown"
 
 
+SPINNING_THREADS = ("dds.asyn.",)
+"""Name prefixes of threads that busy-wait and so stay at the normal priority (module docstring)."""
+
+
+def thread_name(tid: int, pid: int = 0) -> str:
+    """The name (comm) of thread `tid` of process `pid` (0: this one); '' if it is gone."""
+    try:
+        with open(f"/proc/{pid or os.getpid()}/task/{tid}/comm") as f:
+            return f.read().strip()
+    except OSError:
+        return ""
+
+
+def spins(tid: int, pid: int = 0) -> bool:
+    """Whether thread `tid` is one that busy-waits (SPINNING_THREADS): never SCHED_FIFO."""
+    return thread_name(tid, pid).startswith(SPINNING_THREADS)
+
+
 def set_fifo(priority: int, pid: int = 0) -> tuple[int, Optional[str]]:
-    """SCHED_FIFO at `priority` for every thread of process `pid` (0: this one).
-    (threads raised, None) or (threads raised before the refusal, the reason)."""
+    """SCHED_FIFO at `priority` for every thread of process `pid` (0: this one) but those that
+    spin (SPINNING_THREADS, left as they are). (threads raised, None) or (threads raised before
+    the refusal, the reason)."""
     raised = 0
     for tid in thread_ids(pid):
+        if spins(tid, pid):
+            continue
         try:
             os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
             raised += 1
@@ -119,8 +148,12 @@ def cpus_of(affinity: Sequence[int]) -> list[int]:
 
 
 def set_affinity(cpus: Sequence[int], pid: int = 0) -> Optional[str]:
-    """Pin every thread of process `pid` (0: this one) to `cpus`; None or the reason it failed."""
+    """Pin every thread of process `pid` (0: this one) to `cpus` -- but those that spin
+    (SPINNING_THREADS): at the normal priority they go where the OS finds room; None or the
+    reason it failed."""
     for tid in thread_ids(pid):
+        if spins(tid, pid):
+            continue
         try:
             os.sched_setaffinity(tid, cpus)
         except ProcessLookupError:
@@ -199,7 +232,9 @@ def raise_to_realtime(priority: int, lock: bool, affinity: Sequence[int] = (),
                     except OSError:
                         pass
         else:
-            done.append(f"SCHED_FIFO priority {priority} ({raised} threads)")
+            spared = [thread_name(t) for t in thread_ids() if spins(t)]
+            done.append(f"SCHED_FIFO priority {priority} ({raised} threads"
+                        + (f"; {', '.join(spared)} at the normal priority)" if spared else ")"))
     report = RealtimeReport(tuple(done), tuple(refused)) + locked_now(lock)
     if freeze and (priority or lock):
         freeze_heap()

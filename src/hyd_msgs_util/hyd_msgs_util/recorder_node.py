@@ -38,8 +38,9 @@ from .node_main import run_node
 from .rig_errors import StartupError
 from .sample_clock import clock_restarted
 from .ros_params import ParamDef, ParameterBinder
+from .units import NS_PER_S
 
-NODE_NAME = "recorder"
+NODE_NAME = contract.RECORDER_NODE
 QUEUE_DEPTH = 10000   # messages a subscription holds while the writer is busy: 10 s at 1 kHz
 
 PARAM_DEFS = (
@@ -70,7 +71,7 @@ def header_stamp_ns(cdr: bytes) -> Optional[int]:
         return None
     little = cdr[1] & 1
     sec, nsec = struct.unpack_from("<iI" if little else ">iI", cdr, 4)
-    return sec * 1_000_000_000 + nsec
+    return sec * NS_PER_S + nsec
 
 
 class RecorderNode(Node):
@@ -85,7 +86,7 @@ class RecorderNode(Node):
         if unknown:
             raise StartupError(f"topics not in the contract: {', '.join(unknown)} "
                                f"(known: {', '.join(known)})")
-        self.period_ns = int(round(v["sample_period_s"] * 1e9))
+        self.period_ns = int(round(v["sample_period_s"] * NS_PER_S))
         # the drop count reads the sample batches, or the sample topic if only that is recorded
         self._stamp_topic = (contract.SAMPLE_BATCH.name if contract.SAMPLE_BATCH.name in names
                              else contract.SAMPLE.name)

@@ -18,6 +18,7 @@ from trajectory_msgs.msg import JointTrajectory
 from . import messages
 from .batching import Batcher, batch_size
 from .contract import BATCH_INTERVAL_S, CLOCK, Topic
+from .units import NS_PER_S
 
 
 class SeriesPublisher:
@@ -25,7 +26,7 @@ class SeriesPublisher:
                  max_age_s: float = 0.1):
         self.names = list(names)
         self.topic = topic
-        self.batcher = Batcher(period_ns, batch_size(1e9 / period_ns, BATCH_INTERVAL_S), max_age_s)
+        self.batcher = Batcher(period_ns, batch_size(NS_PER_S / period_ns, BATCH_INTERVAL_S), max_age_s)
         self._pub = node.create_publisher(JointTrajectory, topic.name, topic.qos)
         self._context = node.context
         self._lock = threading.Lock()
@@ -68,7 +69,7 @@ class ClockPublisher:
 
     def __init__(self, node: Node):
         self._pub = node.create_publisher(Clock, CLOCK.name, CLOCK.qos)
-        self._every_ns = int(round(BATCH_INTERVAL_S * 1e9))
+        self._every_ns = int(round(BATCH_INTERVAL_S * NS_PER_S))
         self._sent: int | None = None
 
     def tick(self, stamp_ns: int) -> None:

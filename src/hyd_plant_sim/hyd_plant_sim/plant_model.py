@@ -1,5 +1,8 @@
 """The rig's plant model (seed 000 eq. 21-22 with the two-cylinder coupling, eq. 16-20), SI units.
 
+Long because the equations, their analytic Jacobian and the integrator that uses both are
+checked against each other and against the seed together (test_plant_accuracy, test_plant_physics).
+
 State y = (x, v, p_A, p_B, p_L, alpha, alpha_dot):
     x         piston position [m], 0 = fully retracted, `stroke` = fully extended
     v         piston velocity [m/s]
@@ -198,6 +201,7 @@ class PlantModel:
 
         The hot path of the 1 kHz loop (two calls per step): constants come unpacked from one
         tuple and E(p) of eq. (7) is written out here rather than called, to save Python calls.
+        Long because of that: split into functions, the step would cost their calls.
         """
         (A1, A2, m, Dv, V10, V20, Po, Eo, kair, kair_eo, p_floor, tau_load, p1, p2,
          p1kpu) = self._k

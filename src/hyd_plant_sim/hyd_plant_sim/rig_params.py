@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import Mapping
 
+from hyd_msgs_util.rig_limits import VALVE_VOLTAGE_MAX_V
+
 
 @dataclass(frozen=True, slots=True)
 class ParamSpec:
@@ -45,7 +47,7 @@ MODEL_SPECS: dict[str, ParamSpec] = {
     "p2": ParamSpec("1/s", -1.0e5, -1.0e-3, "pump model damping term (eq. 44e sign convention)"),
     "kpu": ParamSpec("m/V", 1.0e-5, 1.0, "steady-state control-cylinder stroke per volt"),
     "alpha_max": ParamSpec("m", 1.0e-4, 0.1, "control-cylinder stroke limit (swashplate saturation)"),
-    "u_max": ParamSpec("V", 0.1, 100.0, "pump valve input range is +-u_max"),
+    "u_max": ParamSpec("V", 0.1, VALVE_VOLTAGE_MAX_V, "pump valve input range is +-u_max (at most the valve's)"),
     "stroke": ParamSpec("m", 0.01, 5.0, "cylinder stroke: end stops at 0 and stroke"),
     "p_relief": ParamSpec("Pa", 1.0e6, 5.0e7, "system pressure relief on the pump line"),
     "k_relief": ParamSpec("m^3/(s*Pa)", 0.0, 1.0e-6, "relief valve flow per Pa above p_relief"),

@@ -4,8 +4,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-U_LIMIT = 10.0
-"""Pump valve input range [V]."""
+from hyd_msgs_util.rig_limits import VALVE_VOLTAGE_MAX_V as U_LIMIT  # the valve's +-10 V
 
 
 class VoltageScript:

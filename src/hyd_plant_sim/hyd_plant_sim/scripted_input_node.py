@@ -20,13 +20,13 @@ from std_msgs.msg import UInt8MultiArray
 from hyd_msgs_util import contract, messages
 from hyd_msgs_util.node_main import run_node
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
-from hyd_msgs_util.units import PA_PER_BAR
+from hyd_msgs_util.units import PA_PER_BAR, S_PER_NS
 from hyd_msgs_util.valve_mode_params import valve_mode_param_defs
 from hyd_msgs_util.valve_modes import table_from_parameters
 
 from .script_profile import VoltageScript
 
-NODE_NAME = "scripted_input"
+NODE_NAME = contract.SCRIPTED_INPUT_NODE
 CONFIG_FILES = ("valve_modes.yaml", "scripted_input.yaml")
 
 PARAM_DEFS = (
@@ -84,7 +84,7 @@ class ScriptedInputNode(Node):
         if self._t0_ns is None:
             self._t0_ns = s.stamp_ns
             self._first = s
-        t = (s.stamp_ns - self._t0_ns) * 1e-9
+        t = (s.stamp_ns - self._t0_ns) * S_PER_NS
         u = self.script.voltage(t)
         self.pub_u.publish(messages.pump_voltage_msg(u, s.stamp_ns))
         if s.stamp_ns == self._last_stamp:

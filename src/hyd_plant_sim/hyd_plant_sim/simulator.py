@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from hyd_msgs_util.sample import MeasuredSample
-from hyd_msgs_util.units import PA_PER_BAR
+from hyd_msgs_util.units import PA_PER_BAR, S_PER_NS
 from hyd_msgs_util.valve_modes import (Pattern, ValveMode, ValveModeError, ValveModeTable,
                                        pattern_to_str, validate_pattern)
 
@@ -58,7 +58,7 @@ class RigSimulator:
         self.modes = modes
         self.period_ns = int(period_ns)
         self.substeps = int(substeps)
-        self._h = self.period_ns * 1e-9 / self.substeps
+        self._h = self.period_ns * S_PER_NS / self.substeps
         self.sensors = SensorModel(sensors)
         self.counters = CommandCounters()
         self.initial = initial

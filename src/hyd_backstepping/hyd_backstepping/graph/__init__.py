@@ -1,0 +1,1 @@
+"""hyd_backstepping.graph: the graph: which nodes with which parameters, and the launchers."""

@@ -1,0 +1,44 @@
+"""Starting the graph (or one controller of it) as processes, one per node, from the specs in
+graph/spec.py; shared by the launcher and the jobs."""
+from __future__ import annotations
+
+import argparse
+from typing import Optional
+
+from hyd_msgs_util.launcher import LaunchError, ProcessGroup, param_args
+
+from hyd_backstepping.graph.spec import GraphError, NodeSpec, controller_spec, graph_nodes
+
+
+def start_graph(group: ProcessGroup, lockstep: bool, composed: bool = False,
+                virtual_rig: bool = False, controller: str = "backstepping",
+                controller_params: Optional[dict] = None) -> None:
+    """Start the graph variant `graph_spec.graph_nodes` defines (see there), one process per
+    node, in its start order."""
+    try:
+        specs = graph_nodes(lockstep, composed, virtual_rig, controller, controller_params)
+    except GraphError as exc:
+        raise LaunchError(str(exc)) from None
+    for spec in specs:
+        start_node(group, spec)
+
+
+def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
+    """--lockstep, --virtual-rig, --composed: the graph variants every launcher offers."""
+    parser.add_argument("--lockstep", action="store_true",
+                        help="simulated time: the plant advances one period per command")
+    parser.add_argument("--virtual-rig", action="store_true",
+                        help="the plant behind Modbus TCP and the I/O bridge (the real rig's path)")
+    parser.add_argument("--composed", action="store_true",
+                        help="simulator, reference and controller in one process (less CPU)")
+
+
+def start_node(group: ProcessGroup, spec: NodeSpec):
+    """Start one node of a graph spec as its own process."""
+    return group.start(spec.package, spec.executable, param_args(spec.params), args=spec.args)
+
+
+def start_controller(group: ProcessGroup, lockstep: bool, controller: str,
+                     params: Optional[dict] = None):
+    """Start one controller process (a key of CONTROLLERS) with `params` overriding its defaults."""
+    return start_node(group, controller_spec(lockstep, controller, params))

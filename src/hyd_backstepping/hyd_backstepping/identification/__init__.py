@@ -1,0 +1,1 @@
+"""hyd_backstepping.identification: relay identification: relay, limit cycle, the sweep, its result; offline analyses."""

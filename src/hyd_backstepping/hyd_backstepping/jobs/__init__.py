@@ -1,0 +1,1 @@
+"""hyd_backstepping.jobs: the jobs: main job and baseline job."""

@@ -1,0 +1,1 @@
+"""hyd_backstepping.nodes: the ROS nodes: thin shells around the cores."""

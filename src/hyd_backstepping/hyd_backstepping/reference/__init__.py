@@ -1,0 +1,1 @@
+"""hyd_backstepping.reference: reference trajectories and the generator that streams them."""

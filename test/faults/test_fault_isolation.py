@@ -1,0 +1,66 @@
+"""Fault suite, part 5 (issue 7): two graphs on one machine with different ROS_DOMAIN_IDs do not
+see each other; every hyd-rig process discovers on localhost unless told otherwise."""
+import os
+
+import rclpy
+from support.isolation import DOMAIN_ID, node_echo
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from hyd_msgs_util import contract, messages
+from hyd_msgs_util.launcher import ProcessGroup, param_args
+from hyd_msgs_util.node_main import DISCOVERY_ENV, default_discovery_to_localhost
+
+OTHER_DOMAIN = DOMAIN_ID + 101   # support.isolation's ids are 1..100: this one is nobody else's
+
+
+def test_two_domains_on_one_machine_do_not_see_each_other(probe):
+    env = {k: v for k, v in os.environ.items() if k != DISCOVERY_ENV}  # the nodes' own default
+    groups = []
+    try:
+        # graph A in the test's domain with the piston at 250 mm, graph B in another at 100 mm
+        for domain, x in ((DOMAIN_ID, 0.25), (OTHER_DOMAIN, 0.10)):
+            group = ProcessGroup(env={**env, "ROS_DOMAIN_ID": str(domain)}, echo=node_echo())
+            groups.append(group)
+            group.start("hyd_plant_sim", "simulator", param_args({"initial.x": x}))
+        observe_both_domains(probe)
+    finally:
+        for group in groups:
+            group.stop_all()
+
+
+def observe_both_domains(probe):
+    # an observer in each domain (a second rclpy context in this process for domain B)
+    ctx_b = rclpy.Context()
+    rclpy.init(context=ctx_b, domain_id=OTHER_DOMAIN)
+    node_b = Node("observer_b", context=ctx_b)
+    exec_b = SingleThreadedExecutor(context=ctx_b)
+    exec_b.add_node(node_b)
+    seen_b: list = []
+    node_b.create_subscription(JointState, contract.SAMPLE.name, seen_b.append, contract.SAMPLE.qos)
+    seen_a = probe.collect(contract.SAMPLE, JointState)
+    try:
+        for _ in range(1000):
+            probe.spin_for(0.005)
+            exec_b.spin_once(timeout_sec=0.005)
+            if len(seen_a) > 500 and len(seen_b) > 500:
+                break
+        xa = {round(messages.sample_from_msg(m).x, 3) for m in seen_a}
+        xb = {round(messages.sample_from_msg(m).x, 3) for m in seen_b}
+        print(f"\n  domain {DOMAIN_ID}: {len(seen_a)} samples at x = {sorted(xa)} m; "
+              f"domain {OTHER_DOMAIN}: {len(seen_b)} samples at x = {sorted(xb)} m")
+        assert len(seen_a) > 500 and len(seen_b) > 500
+        assert xa == {0.25} and xb == {0.1}      # each sees its own rig only
+    finally:
+        exec_b.remove_node(node_b)
+        node_b.destroy_node()
+        rclpy.shutdown(context=ctx_b)
+
+
+def test_discovery_defaults_to_localhost_and_an_operator_setting_wins(monkeypatch):
+    monkeypatch.delenv(DISCOVERY_ENV, raising=False)
+    assert default_discovery_to_localhost() == "LOCALHOST"
+    assert os.environ[DISCOVERY_ENV] == "LOCALHOST"
+    monkeypatch.setenv(DISCOVERY_ENV, "SUBNET")     # a rig PC on the lab network, set on purpose
+    assert default_discovery_to_localhost() == "SUBNET"

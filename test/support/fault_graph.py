@@ -1,0 +1,129 @@
+"""Helpers of the fault suite (issue 7): a running graph whose processes a test kills and
+restarts by name, and the checks that the loop runs again afterwards."""
+import contextlib
+import os
+import signal
+
+from support.isolation import node_echo
+from diagnostic_msgs.msg import DiagnosticArray
+from trajectory_msgs.msg import JointTrajectory
+
+from hyd_backstepping.experiments.session import RigSession
+from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE
+from hyd_backstepping.graph.start import start_node
+from hyd_backstepping.reference.trajectories import load_trajectory_file
+from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util.config_files import config_path
+from hyd_msgs_util.launcher import ProcessGroup
+from hyd_msgs_util.stop_causes import StopCause
+
+TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
+
+
+class Graph:
+    """A running graph whose processes a test may kill and restart by name."""
+
+    def __init__(self, specs, session_name):
+        self.specs = {s.executable: s for s in specs}
+        self.group = ProcessGroup(env=dict(os.environ), echo=node_echo())
+        for spec in specs:
+            start_node(self.group, spec)
+        self.session = RigSession(session_name)
+        self.pump: list[tuple[int, float]] = []      # (stamp [ns], u [V]) on the actuator topic
+        self.diag: dict[str, dict] = {}              # newest /diagnostics values per node
+        n = self.session.node
+        # the actuator commands from their 50 Hz batches (every one, reliable), not the 1 kHz
+        # loop topic: watching must not load the loop
+        n.create_subscription(JointTrajectory, contract.PUMP_VOLTAGE_BATCH.name, self._on_pump,
+                              contract.PUMP_VOLTAGE_BATCH.qos, raw=True)
+        n.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, self._on_diag,
+                              contract.DIAGNOSTICS.qos)
+
+    def _on_pump(self, data):
+        _, rows = messages.series_from_bytes(data, [contract.PUMP_CHANNEL])
+        self.pump += [(stamp, u) for stamp, (u,) in rows]
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            self.diag[st.name.split(":")[0]] = diagnostics.values_of(st)
+
+    def node(self, name):
+        return next(p for p in reversed(self.group.nodes) if p.name == name)
+
+    def kill(self, name):
+        proc = self.node(name)
+        os.kill(proc.proc.pid, signal.SIGKILL)
+        assert proc.wait(10.0) == -signal.SIGKILL
+        return proc
+
+    def restart(self, name):
+        # reports from before the restart say nothing of the graph after it (seen: the killed
+        # controller's last 'no fault' let loop_runs_again reset before the new one answered)
+        self.diag.clear()
+        return start_node(self.group, self.specs[name])
+
+    def others_running(self, *dead):
+        """Every node not named in `dead` (by its newest process) still runs."""
+        newest = {p.name: p for p in self.group.nodes}
+        return {n: p.returncode for n, p in newest.items() if n not in dead and not p.running()}
+
+    def stopped(self):
+        return self.session.safety.get("stopped") == "True"
+
+    def close(self):
+        self.session.close()
+        self.group.stop_all()
+
+
+def wait_stopped(g: Graph, what: str, timeout=10.0) -> tuple[StopCause, str]:
+    """Until the selector is latched; its (code, cause text)."""
+    g.session.spin_until(g.stopped, timeout, f"an all-stop after {what}")
+    return g.session.stop_code, g.session.safety.get("cause", "")
+
+
+def run_short(g: Graph, expected: StopCause, name="poly-10mm-2s"):
+    """Reset the expected all-stop, mode 1 and a short trajectory (lockstep): the graph works
+    again."""
+    r = g.session.run_trajectory(TRAJ[name], timeout=120.0, reset=(expected,))
+    assert g.session.resets[-1][0] is expected
+    return r
+
+
+def loop_runs_again(g: Graph, expected: StopCause) -> str:
+    """Real time: once the graph is whole again (RigSession.wait_for_graph: a restarted process is
+    a new DDS participant, and the others discover it one by one -- the controller may get the new
+    samples a while before the reference node does, and answers 0 V meanwhile; the selector may
+    hear the restarted controller later still), reset, mode 1, and the controller's commands drive the pump for 1.5 s without a
+    trip. The latched all-stop is reset only if its code is `expected`."""
+    s = g.session
+    # every node up and hearing the others: the selector the restarted controller too (its
+    # count of controller commands grows), the controller the reference node (no fault)
+    s.wait_for_graph(30.0)
+    s.ensure_running(reset=(expected,))
+    n = len(g.pump)
+    s._pause(1.5)
+    assert not g.stopped(), (f"the loop tripped after the restart: {s.safety.get('cause')}; "
+                             f"selector: {g.diag.get('selector')}")
+    driven = sum(1 for _, u in g.pump[n:] if u != 0.0)
+    assert driven > 1000, f"only {driven} controller commands on the pump in 1.5 s"
+    return f"loop running again ({driven} commands in 1.5 s)"
+
+
+def first_of_the_stop(pump):
+    """Index of the first command of the final all-zero tail of the actuator topic."""
+    i = len(pump)
+    while i > 0 and pump[i - 1][1] == 0.0:
+        i -= 1
+    return i
+
+
+@contextlib.contextmanager
+def running_graph(specs, session_name: str):
+    """A Graph of `specs`, up and prepared (50 bar load, mode 1); closed afterwards."""
+    g = Graph(specs, session_name)
+    try:
+        g.session.wait_for_graph()
+        g.session.prepare_rig(LOAD_PRESSURE)
+        yield g
+    finally:
+        g.close()
