@@ -65,6 +65,7 @@ command, and only in these does the controller watchdog run."""
 NOT_LATCHED = "no all-stop is latched"
 LATCHED = "all-stop latched"
 STALE_SAMPLES = "samples are stale"
+NEVER_SAMPLED = "no sample has been received"
 # How the causes of the timing trips read (the codes are StopCause.WATCHDOG / NO_SAMPLE)
 WATCHDOG = "watchdog"
 NO_SAMPLE = "no sample for"
@@ -199,7 +200,7 @@ class Selector:
         """'' if a sample came within the sample timeout (in rig and in wall time), else why not."""
         last, lim = self.last, self.limits
         if last.sample_time is None:
-            return "no sample has been received"
+            return NEVER_SAMPLED
         age, age_wall = (now_ns - last.sample_time) * S_PER_NS, wall - last.sample_wall
         if age > lim.sample_timeout_s or age_wall > max(lim.wall_watchdog_s, lim.sample_timeout_s):
             return f"{STALE_SAMPLES} (none for {age * 1e3:.0f} ms, {age_wall:.1f} s of wall time)"
@@ -225,7 +226,7 @@ class Selector:
             return f"the manual command is {self.u_manual:+.2f} V, not 0"
         s = self.last.sample
         if s is None or self.last.sample_time is None:
-            return "no sample has been received"
+            return NEVER_SAMPLED
         if now_ns - self.last.sample_time > self.limits.sample_timeout_s * NS_PER_S:
             return STALE_SAMPLES
         over = self._pressure_over(s)

@@ -26,7 +26,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from hyd_io_bridge.selector import LATCHED, STALE_SAMPLES
+from hyd_io_bridge.selector import LATCHED, NEVER_SAMPLED, STALE_SAMPLES
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.sample import GROUND_TRUTH_CHANNELS
 from hyd_msgs_util.selector_state import NO_STATE, RIG_RUNS
@@ -198,9 +198,11 @@ class RigSession(GraphClient):
                 self.spin_until(lambda: self.safety.get("stopped") == "True", 10.0,
                                 "the selector's all-stop state")
                 continue
-            if STALE_SAMPLES in reply.message and time.monotonic() < stale_until:
-                # the idle selector had no fresh sample (a graph starting up, or a stall of the
-                # machine): the rig is not moved without one -- ask again a moment later
+            if (STALE_SAMPLES in reply.message or NEVER_SAMPLED in reply.message) \
+                    and time.monotonic() < stale_until:
+                # the idle selector had no fresh sample, or none yet (a graph starting up: the
+                # parameter services answer before the first sample has crossed; or a stall of
+                # the machine): the rig is not moved without one -- ask again a moment later
                 self._pause(0.2)
                 continue
             raise SessionError(f"selector refused mode {WORKING_MODE}: {reply.message}")
