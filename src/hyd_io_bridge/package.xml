@@ -18,8 +18,13 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-pymodbus</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- the control desk: its web server and its plots (plotly.min.js from the package) -->
+  <exec_depend>python3-aiohttp</exec_depend>
+  <exec_depend>python3-plotly</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- the desk's browser tests: selenium driving Debian's chromium + chromium-driver -->
+  <test_depend>python3-selenium</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

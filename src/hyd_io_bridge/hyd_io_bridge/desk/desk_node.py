@@ -1,0 +1,457 @@
+"""ROS node `control_desk`: the operator's web desk for the rig, as ControlDesk is in the lab.
+
+    ros2 run hyd_io_bridge control_desk            # then open http://127.0.0.1:8090/
+
+Serves a page (web_server.py) that it keeps live over a websocket: plots of x and x_d, the error
+with the +-0.1 mm band, u, the pressures and alpha from the 50 Hz batches (never the 1 kHz loop
+topics: the desk adds no message to the loop's period); the selector's state; the trajectories
+and the identification; the running controller's parameters. Everything it does is a request to
+the node that owns the thing -- the selector for modes, all-stop, reset, manual override and the
+manual command (which the selector's rules and dead-man judge), the reference node, the
+identification node, a controller's parameter services -- so the desk adds no path to the
+actuators. Its own dead-man (dead_man.py) makes the manual command 0 V within
+`desk.hold_timeout_s` of a page that stops holding the jog (closed, frozen, killed).
+
+Security: binds `desk.host` (127.0.0.1 by default); any other address only with `desk.token`
+(access.py), which every page must present. All desk.* parameters are read-only at run time.
+"""
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from typing import Any, Optional
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
+import yaml
+
+from hyd_msgs_util import contract, messages
+from hyd_msgs_util.config_files import ConfigError, config_path, load_yaml
+from hyd_msgs_util.node_main import run_node
+from hyd_msgs_util.rig_errors import StartupError
+from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
+from hyd_msgs_util.valve_modes import default_mode_table
+
+from . import access
+from .dead_man import JOG_REPEAT_S, DeadMan
+from .param_table import parameter_rows, value_for_set
+from .plot_window import PlotWindow, window_csv
+from .requests import Request
+from .web_server import DeskServer
+
+NODE_NAME = "control_desk"
+REQUEST_POLL_S = 0.01
+CONFIG_FILES = ("control_desk.yaml",)
+TUNABLE_NODES = (contract.BACKSTEPPING_NODE, contract.PID_NODE)
+"""The controllers whose parameters the desk's tuning panel shows (the one that is up)."""
+
+PARAM_DEFS = (
+    ParamDef("desk.host", "address the desk's web server binds (127.0.0.1: this machine only)",
+             read_only=True, kind=str),
+    ParamDef("desk.port", "TCP port of the desk's web server (0: any free port)", "", 0, 65535,
+             read_only=True, kind=int),
+    ParamDef("desk.token", "secret a page must present; required on any non-loopback address",
+             read_only=True, kind=str),
+    ParamDef("desk.frame_rate_hz", "plot frames sent to each page per second", "Hz", 5.0, 60.0,
+             read_only=True),
+    ParamDef("desk.hold_timeout_s", "a jog not repeated by its page for this long falls to 0 V",
+             "s", 0.06, 0.15, read_only=True),
+    ParamDef("desk.manual_period_s", "the manual command is sent this often while manual is on",
+             "s", 0.02, 0.1, read_only=True),
+)
+
+
+def _reply_text(resp: Any) -> tuple[bool, str]:
+    return bool(resp.success), str(resp.message)
+
+
+class ControlDeskNode(Node):
+    """The node of the module docstring."""
+
+    def __init__(self, **node_options) -> None:
+        super().__init__(NODE_NAME, **node_options)
+        self.params = ParameterBinder(self, PARAM_DEFS, CONFIG_FILES)
+        v = self.params.values
+        problem = access.bind_problem(v["desk.host"], v["desk.token"])
+        if problem:
+            raise StartupError(problem)
+        self.log = self.get_logger()
+        self.window = PlotWindow()
+        self.window_lock = threading.Lock()
+        self.dead_man = DeadMan(hold_timeout_s=v["desk.hold_timeout_s"])
+        self.table = default_mode_table()
+        self.safety: dict[str, Any] = {"heard": False}
+        self.reference_status = ""
+        self.ident_progress = ""
+        self.ident_result = ""
+        self.manual_on = False          # as the selector's state says
+        self.manual_sent: Optional[float] = None
+        self.pressure_limit: Optional[float] = None
+        self.trajectories = self._trajectory_names()
+        self._requests: "queue.SimpleQueue[tuple[str, Request]]" = queue.SimpleQueue()
+        self._closed_pages: "queue.SimpleQueue[str]" = queue.SimpleQueue()
+
+        # ---- the loop's data, in batches (50 Hz)
+        self.create_subscription(JointTrajectory, contract.SAMPLE_BATCH.name, self._on_samples,
+                                 contract.SAMPLE_BATCH.qos, raw=True)
+        self.create_subscription(JointTrajectory, contract.REFERENCE.name, self._on_reference,
+                                 contract.REFERENCE.qos, raw=True)
+        self.create_subscription(JointTrajectory, contract.PUMP_VOLTAGE_BATCH.name,
+                                 self._on_commands, contract.PUMP_VOLTAGE_BATCH.qos, raw=True)
+        # ---- states
+        self.create_subscription(DiagnosticStatus, contract.SAFETY_STATE.name, self._on_safety,
+                                 contract.SAFETY_STATE.qos)
+        self.create_subscription(String, contract.REFERENCE_STATUS.name, self._on_ref_status,
+                                 contract.REFERENCE_STATUS.qos)
+        self.create_subscription(String, contract.IDENTIFICATION_PROGRESS.name, self._on_progress,
+                                 contract.IDENTIFICATION_PROGRESS.qos)
+        self.create_subscription(String, contract.IDENTIFICATION_RESULT.name, self._on_result,
+                                 contract.IDENTIFICATION_RESULT.qos)
+        self.pub_manual = self.create_publisher(JointState, contract.MANUAL_COMMAND.name,
+                                                contract.MANUAL_COMMAND.qos)
+        # ---- requests to the nodes that own things
+        self.triggers = {
+            "all_stop": self.create_client(Trigger, contract.SELECTOR_ALL_STOP_SERVICE),
+            "reset": self.create_client(Trigger, contract.SELECTOR_RESET_SERVICE),
+            "return_to_start": self.create_client(Trigger, contract.SELECTOR_RETURN_SERVICE),
+            "start": self.create_client(Trigger, contract.REFERENCE_START_SERVICE),
+            "stop": self.create_client(Trigger, contract.REFERENCE_STOP_SERVICE),
+            "ident_start": self.create_client(Trigger, contract.IDENTIFICATION_START_SERVICE),
+            "ident_abort": self.create_client(Trigger, contract.IDENTIFICATION_ABORT_SERVICE),
+        }
+        self.mode_clients = {m.number: self.create_client(
+            Trigger, contract.SELECTOR_MODE_SERVICE.format(n=m.number)) for m in self.table}
+        self.manual_client = self.create_client(SetBool, contract.SELECTOR_MANUAL_SERVICE)
+        self.param_clients = {n: AsyncParameterClient(self, n)
+                              for n in (*TUNABLE_NODES, contract.REFERENCE_NODE,
+                                        contract.SELECTOR_NODE)}
+        # pages' requests are taken up every REQUEST_POLL_S (the EventsExecutor has no guard
+        # conditions to wake it from another thread): at most that much added to a click's
+        # all-stop, for ~1 % of a core
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(REQUEST_POLL_S, self._drain_requests, clock=steady)
+        self.create_timer(min(0.02, v["desk.hold_timeout_s"] / 4), self._dead_man_tick, clock=steady)
+        self._manual_period = v["desk.manual_period_s"]
+        self.create_timer(1.0, self._slow_tick, clock=steady)
+
+        self.server = DeskServer(self, v["desk.host"], v["desk.port"], v["desk.token"],
+                                 v["desk.frame_rate_hz"], log=self.log.info)
+        try:
+            url = self.server.start()
+        except OSError as exc:
+            raise StartupError(f"the desk cannot serve on {v['desk.host']}:{v['desk.port']}: "
+                               f"{exc.strerror or exc}") from None
+        shown = url + ("?token=<desk.token>" if access.token_required(v["desk.host"]) else "")
+        self.log.info(f"control desk on {shown} (jog dead-man {v['desk.hold_timeout_s']:g} s)")
+
+    def close(self) -> None:
+        """Stop serving; a manual command held by a page falls to 0 V first."""
+        if self.dead_man.holder is not None:
+            self.dead_man.release(self.dead_man.holder, time.monotonic(), "desk stopped")
+            self._send_manual(0.0)
+        self.server.stop()
+
+    # ------------------------------------------------------------------ config
+    def _trajectory_names(self) -> list[str]:
+        try:
+            tree = load_yaml(config_path("trajectories.yaml"))
+            return sorted(tree.get("trajectories", {}))
+        except (ConfigError, AttributeError) as exc:
+            self.log.warning(f"no trajectory list for the desk: {exc}")
+            return []
+
+    # ------------------------------------------------------------------ loop data
+    def _on_samples(self, data: bytes) -> None:
+        try:
+            samples = messages.samples_from_batch(data)
+        except messages.MessageError as exc:
+            self.log.warning(f"ignoring a sample batch: {exc}", throttle_duration_sec=5.0)
+            return
+        rows = [(s.x, s.p_a, math.nan if s.p_b is None else s.p_b, s.p_l, s.alpha,
+                 float(s.end_left), float(s.end_right)) for s in samples]
+        with self.window_lock:
+            self.window.add_samples([s.stamp_ns for s in samples], rows)
+
+    def _on_reference(self, data: bytes) -> None:
+        try:
+            points = messages.reference_chunk_from_bytes(data)
+        except messages.MessageError as exc:
+            self.log.warning(f"ignoring a reference chunk: {exc}", throttle_duration_sec=5.0)
+            return
+        with self.window_lock:
+            self.window.add_reference([p[0] for p in points], [p[1][0] for p in points])
+
+    def _on_commands(self, data: bytes) -> None:
+        try:
+            _, rows = messages.series_from_bytes(data, [contract.PUMP_CHANNEL])
+        except messages.MessageError as exc:
+            self.log.warning(f"ignoring a command batch: {exc}", throttle_duration_sec=5.0)
+            return
+        with self.window_lock:
+            self.window.add_command([r[0] for r in rows], [r[1][0] for r in rows])
+
+    # ------------------------------------------------------------------ states
+    def _on_safety(self, msg: DiagnosticStatus) -> None:
+        values = {kv.key: kv.value for kv in msg.values}
+        self.manual_on = values.get("manual") == "True"
+        self.safety = {"heard": True, "level": int.from_bytes(msg.level, "little")
+                       if isinstance(msg.level, bytes) else int(msg.level),
+                       "message": msg.message, **values}
+        self.server.broadcast(self._state_message())
+
+    def _on_ref_status(self, msg: String) -> None:
+        self.reference_status = msg.data
+        parts = msg.data.split(":")
+        if len(parts) >= 2:
+            name, state = parts[0], parts[1]
+            with self.window_lock:
+                if state == "running" and (not self.window.tracking
+                                           or self.window.run.trajectory != name):
+                    self.window.run.reset(name)
+                self.window.tracking = state == "running"
+        self.server.broadcast({"type": "reference", "status": msg.data})
+
+    def _on_progress(self, msg: String) -> None:
+        self.ident_progress = msg.data
+        self.server.broadcast({"type": "ident", "progress": msg.data})
+
+    def _on_result(self, msg: String) -> None:
+        self.ident_result = msg.data
+        self.server.broadcast(self._ident_message())
+
+    def _ident_message(self) -> dict:
+        """The progress and, if a result came, its table (positions with their figures, SI)."""
+        positions = []
+        if self.ident_result:
+            try:
+                result = yaml.safe_load(self.ident_result) or {}
+                positions = [{"x": p["position_m"], "t_crit": p["t_crit_s"], "a_osc": p["a_osc_m"],
+                              "r_crit": p["r_crit_v_per_m"], "xi": p["xi"],
+                              "omega_crit": p["omega_crit_rad_s"]}
+                             for p in result.get("positions") or []]
+            except (yaml.YAMLError, AttributeError, KeyError, TypeError) as exc:
+                self.log.warning(f"identification result not shown: {exc}")
+        return {"type": "ident", "progress": self.ident_progress, "positions": positions}
+
+    def _state_message(self) -> dict:
+        return {"type": "state", "safety": self.safety, "pressure_limit": self.pressure_limit,
+                "jog_holder": self.dead_man.holder}
+
+    # ------------------------------------------------------------------ the server's calls
+    # (on the server's thread: hand over to the executor's thread, never touch ROS here)
+    def connected(self, page: str) -> list[dict]:
+        modes = [{"n": m.number, "name": m.name} for m in self.table]
+        return [{"type": "hello", "page": page, "modes": modes, "trajectories": self.trajectories,
+                 "jog_repeat_s": JOG_REPEAT_S, "tunable": list(TUNABLE_NODES)},
+                self._state_message(),
+                {"type": "reference", "status": self.reference_status},
+                self._ident_message()]
+
+    def request(self, page: str, req: Request) -> None:
+        self._requests.put((page, req))
+
+    def disconnected(self, page: str) -> None:
+        self._closed_pages.put(page)
+
+    def frame(self, window_s: float) -> dict:
+        with self.window_lock:
+            self.window.window_s = window_s
+            return self.window.frame()
+
+    def window_csv(self, window_s: float) -> str:
+        with self.window_lock:
+            return window_csv(self.window, window_s)
+
+    # ------------------------------------------------------------------ requests
+    def _drain_requests(self) -> None:
+        now = time.monotonic()
+        while True:
+            try:
+                page = self._closed_pages.get_nowait()
+            except queue.Empty:
+                break
+            if self.dead_man.holder == page:
+                self.dead_man.release(page, now, "page closed")
+                self._send_manual(0.0)
+                self.log.warning(f"{page} closed while holding the jog: manual command 0 V")
+        while True:
+            try:
+                page, req = self._requests.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                self._handle(page, req, now)
+            except Exception as exc:  # noqa: BLE001 -- one bad request must not end the desk
+                self.log.error(f"request {req.op} from {page} failed: {exc!r}")
+                self._reply(page, req.op, False, f"desk error: {exc}")
+
+    def _reply(self, page: str, op: str, ok: bool, message: str, **extra) -> None:
+        self.server.send(page, {"type": "reply", "op": op, "ok": ok, "message": message, **extra})
+
+    def _call_trigger(self, page: str, op: str, client, label: str) -> None:
+        if not client.service_is_ready():
+            self._reply(page, op, False, f"{label}: {client.srv_name} is not available")
+            return
+        fut = client.call_async(Trigger.Request())
+        fut.add_done_callback(lambda f: self._reply(page, op, *_reply_text(f.result())))
+
+    def _handle(self, page: str, req: Request, now: float) -> None:
+        op = req.op
+        if op in self.triggers:
+            if op == "all_stop":
+                self.log.warning(f"all-stop requested from the desk ({page})")
+            self._call_trigger(page, op, self.triggers[op], op.replace("_", " "))
+        elif op == "mode":
+            self._call_trigger(page, op, self.mode_clients[req["n"]], f"mode {req['n']}")
+        elif op == "manual":
+            if not self.manual_client.service_is_ready():
+                self._reply(page, op, False, "the selector's manual service is not available")
+                return
+            if req["on"]:
+                self._send_manual(0.0)       # the first manual command is 0 V, never a jump
+            fut = self.manual_client.call_async(SetBool.Request(data=req["on"]))
+            fut.add_done_callback(lambda f: self._reply(page, op, *_reply_text(f.result())))
+        elif op == "jog":
+            problem = self.dead_man.hold(page, req["u"], now)
+            if problem:
+                self._reply(page, op, False, problem)
+            if not self.manual_on and not problem:
+                self._reply(page, op, False, "manual override is off: take manual first")
+            self._send_manual_if_changed(now)
+        elif op == "jog_release":
+            self.dead_man.release(page, now)
+            self._send_manual_if_changed(now)
+        elif op == "trajectory":
+            self._set_params(page, op, contract.REFERENCE_NODE,
+                             [Parameter("trajectory", Parameter.Type.STRING, req["name"])])
+        elif op == "params":
+            self._send_params(page, req["node"])
+        elif op == "set_param":
+            self._set_param(page, req["node"], req["name"], req["value"])
+        else:
+            self._reply(page, op, False, f"{op} is not handled here")
+
+    # ------------------------------------------------------------------ manual command
+    def _send_manual(self, u: float) -> None:
+        self.pub_manual.publish(messages.pump_voltage_msg(u, self.get_clock().now().nanoseconds))
+        self.manual_sent = u
+
+    def _send_manual_if_changed(self, now: float) -> None:
+        u = self.dead_man.command(now)
+        if self.manual_on and u != self.manual_sent:
+            self._send_manual(u)
+
+    def _dead_man_tick(self) -> None:
+        now = time.monotonic()
+        held_before = self.dead_man.holder
+        u = self.dead_man.command(now)
+        if held_before is not None and self.dead_man.holder is None:
+            self.log.warning(f"jog of {held_before} not repeated for "
+                             f"{self.dead_man.hold_timeout_s:g} s: manual command 0 V")
+            self._send_manual(0.0)
+            self.server.broadcast(self._state_message())
+            return
+        if not self.manual_on:
+            return
+        # while manual is on, the command goes out every manual_period_s (the selector's own
+        # dead-man needs it repeated) and at once on a change
+        if u != self.manual_sent or not hasattr(self, "_last_manual_wall") \
+                or now - self._last_manual_wall >= self._manual_period:
+            self._send_manual(u)
+            self._last_manual_wall = now
+
+    def _slow_tick(self) -> None:
+        if self.pressure_limit is None:
+            client = self.param_clients[contract.SELECTOR_NODE]
+            if client.services_are_ready():
+                fut = client.get_parameters(["safety.pressure_limit"])
+                fut.add_done_callback(self._got_pressure_limit)
+
+    def _got_pressure_limit(self, fut) -> None:
+        try:
+            values = fut.result().values
+            self.pressure_limit = float(parameter_value_to_python(values[0]))
+        except Exception as exc:  # noqa: BLE001 -- asked again next second
+            self.log.warning(f"pressure limit not read from the selector: {exc!r}",
+                             throttle_duration_sec=10.0)
+            return
+        self.server.broadcast(self._state_message())
+
+    # ------------------------------------------------------------------ parameters
+    def _send_params(self, page: str, node: str) -> None:
+        client = self.param_clients.get(node)
+        if client is None:
+            self._reply(page, "params", False, f"{node} is not a node the desk tunes")
+            return
+        if not client.services_are_ready():
+            self._reply(page, "params", False, f"{node} is not running", node=node)
+            return
+        listed = client.list_parameters()
+
+        def got_list(f) -> None:
+            names = sorted(f.result().result.names)
+            got_desc = client.describe_parameters(names)
+
+            def got_descriptors(fd) -> None:
+                descs = fd.result().descriptors
+                got_vals = client.get_parameters(names)
+
+                def got_values(fv) -> None:
+                    vals = [parameter_value_to_python(pv) for pv in fv.result().values]
+                    rows = parameter_rows(names, descs, vals)
+                    self.server.send(page, {"type": "params", "node": node, "rows": rows})
+                got_vals.add_done_callback(got_values)
+            got_desc.add_done_callback(got_descriptors)
+        listed.add_done_callback(got_list)
+
+    def _set_param(self, page: str, node: str, name: str, value: Any) -> None:
+        if node not in TUNABLE_NODES:
+            self._reply(page, "set_param", False, f"{node} is not a node the desk tunes")
+            return
+        client = self.param_clients[node]
+        if not client.services_are_ready():
+            self._reply(page, "set_param", False, f"{node} is not running")
+            return
+        got = client.describe_parameters([name])
+
+        def described(f) -> None:
+            d = f.result().descriptors[0]
+            try:
+                param = Parameter(name, Parameter.Type(d.type), value_for_set(name, d.type, value))
+            except ValueError as exc:
+                self._reply(page, "set_param", False, str(exc), node=node, name=name)
+                return
+            self._set_params(page, "set_param", node, [param], name=name)
+        got.add_done_callback(described)
+
+    def _set_params(self, page: str, op: str, node: str, params: list, **extra) -> None:
+        client = self.param_clients[node]
+        if not client.services_are_ready():
+            self._reply(page, op, False, f"{node} is not running", node=node, **extra)
+            return
+        fut = client.set_parameters(params)
+
+        def done(f) -> None:
+            r = f.result().results[0]
+            text = "set" if r.successful else (r.reason or "refused")
+            self._reply(page, op, bool(r.successful), text, node=node, **extra)
+            if op == "set_param":
+                self._send_params(page, node)
+        fut.add_done_callback(done)
+
+
+def main(args=None) -> int:
+    return run_node(ControlDeskNode, args, name=NODE_NAME)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

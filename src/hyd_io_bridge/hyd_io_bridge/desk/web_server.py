@@ -1,0 +1,275 @@
+"""The desk's web server: the page, its assets, a websocket per page, CSV of the plot window.
+aiohttp on an asyncio loop in a thread of its own; no rclpy import (the node hands it a `Hub`).
+
+Routes: `/` the page, `/static/*` its script and style (installed with the package),
+`/vendor/plotly.min.js` the plotting library (from the plotly package of the environment: nothing
+is fetched at run time), `/ws` the live connection, `/window.csv` the plot window at full rate.
+Where a token is required (access.py) every route but the static assets checks it: the query's
+`token=` (the link an operator is handed) or the cookie the page then holds.
+"""
+from __future__ import annotations
+
+import asyncio
+import itertools
+import json
+import threading
+import time
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Callable, Optional, Protocol
+
+from aiohttp import WSMsgType, web
+
+from . import access
+from .requests import RequestError, parse
+
+STATIC = Path(str(resources.files(__package__) / "static"))
+TOKEN_COOKIE = "hyd_desk_token"
+
+
+def plotly_js() -> Path:
+    """plotly.min.js of the installed plotly package (its package_data)."""
+    import plotly
+    path = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+    if not path.is_file():
+        raise FileNotFoundError(f"plotly.min.js not found at {path}: reinstall plotly")
+    return path
+
+
+class Hub(Protocol):
+    """What the server needs of the node (called on the server's thread)."""
+
+    def connected(self, page: str) -> list[dict]: ...          # first messages for a new page
+    def request(self, page: str, req) -> None: ...             # a checked request
+    def disconnected(self, page: str) -> None: ...
+    def frame(self, window_s: float) -> dict: ...              # plot data of one window
+    def window_csv(self, window_s: float) -> str: ...
+
+
+@dataclass
+class Page:
+    """One open page: its websocket, the plot window it shows, whether a frame is on its way."""
+
+    ws: web.WebSocketResponse
+    window_s: float = 10.0
+    sending: bool = False
+    frames: int = 0
+    skipped: int = 0
+    fps: float = 0.0          # as the page reports it (frames drawn per second)
+    opened: float = field(default_factory=time.monotonic)
+
+
+class DeskServer:
+    """Serves the desk on host:port from its own thread (start/stop)."""
+
+    def __init__(self, hub: Hub, host: str, port: int, token: str, frame_rate_hz: float,
+                 log: Callable[[str], None] = print):
+        self.hub, self.host, self.port, self.token = hub, host, port, token
+        self.frame_period = 1.0 / frame_rate_hz
+        self.log = log
+        self.pages: dict[str, Page] = {}
+        self._ids = itertools.count(1)
+        self._loop: Optional[asyncio.AbstractEventLoop] = None
+        self._thread: Optional[threading.Thread] = None
+        self._runner: Optional[web.AppRunner] = None
+        self._frame_task: Optional[asyncio.Task] = None
+        self._ready = threading.Event()
+        self._error: Optional[BaseException] = None
+        self.url = ""
+        self.frame_seconds = 0.0     # time spent building frames (CPU of the desk's plots)
+        self.frames_built = 0
+
+    # ------------------------------------------------------------------ life cycle
+    def start(self, timeout: float = 10.0) -> str:
+        """Bind and serve; the page's URL. OSError (e.g. the port is taken) if it cannot bind."""
+        self._thread = threading.Thread(target=self._run, name="desk-web", daemon=True)
+        self._thread.start()
+        if not self._ready.wait(timeout):
+            raise TimeoutError("the desk's web server did not start")
+        if self._error is not None:
+            raise self._error
+        return self.url
+
+    def stop(self) -> None:
+        loop = self._loop
+        if loop is None:
+            return
+        fut = asyncio.run_coroutine_threadsafe(self._shutdown(), loop)
+        try:
+            fut.result(5.0)
+        except Exception:  # noqa: BLE001 -- stopping anyway
+            pass
+        loop.call_soon_threadsafe(loop.stop)
+        if self._thread is not None:
+            self._thread.join(5.0)
+
+    def _run(self) -> None:
+        loop = asyncio.new_event_loop()
+        asyncio.set_event_loop(loop)
+        self._loop = loop
+        try:
+            loop.run_until_complete(self._serve())
+        except BaseException as exc:  # noqa: BLE001 -- handed to start()
+            self._error = exc
+            self._ready.set()
+            return
+        self._ready.set()
+        self._frame_task = loop.create_task(self._frames())
+        loop.run_forever()
+        loop.close()
+
+    async def _serve(self) -> None:
+        app = web.Application()
+        app.router.add_get("/", self._index)
+        app.router.add_get("/ws", self._websocket)
+        app.router.add_get("/window.csv", self._csv)
+        app.router.add_get("/vendor/plotly.min.js", self._plotly)
+        app.router.add_static("/static/", STATIC, follow_symlinks=False)
+        self._runner = web.AppRunner(app, access_log=None)
+        await self._runner.setup()
+        site = web.TCPSite(self._runner, self.host, self.port)
+        await site.start()
+        port = self._runner.addresses[0][1]
+        self.port = port
+        self.url = f"http://{self.host}:{port}/"
+
+    async def _shutdown(self) -> None:
+        if self._frame_task is not None:
+            self._frame_task.cancel()
+        for page in list(self.pages.values()):
+            await page.ws.close()
+        if self._runner is not None:
+            await self._runner.cleanup()
+
+    # ------------------------------------------------------------------ access
+    def _authorised(self, request: web.Request) -> bool:
+        if not access.token_required(self.host):
+            return True
+        given = request.query.get("token") or request.cookies.get(TOKEN_COOKIE, "")
+        return access.token_ok(given, self.token)
+
+    def _refuse(self) -> web.Response:
+        return web.Response(status=403, text="this desk needs its token: open the link with "
+                                             "?token=... that came with it")
+
+    async def _index(self, request: web.Request) -> web.StreamResponse:
+        if not self._authorised(request):
+            return self._refuse()
+        resp = web.FileResponse(STATIC / "index.html")
+        if access.token_required(self.host):
+            resp.set_cookie(TOKEN_COOKIE, request.query.get("token", ""), httponly=True,
+                            samesite="Strict")
+        return resp
+
+    async def _plotly(self, request: web.Request) -> web.StreamResponse:
+        return web.FileResponse(plotly_js(), headers={"Cache-Control": "max-age=86400"})
+
+    async def _csv(self, request: web.Request) -> web.Response:
+        if not self._authorised(request):
+            return self._refuse()
+        try:
+            window = float(request.query.get("window", "10"))
+        except ValueError:
+            return web.Response(status=400, text="window must be a number of seconds")
+        text = self.hub.window_csv(window)
+        return web.Response(text=text, content_type="text/csv", headers={
+            "Content-Disposition": f'attachment; filename="hyd_desk_window_{int(time.time())}.csv"'})
+
+    # ------------------------------------------------------------------ pages
+    async def _websocket(self, request: web.Request) -> web.StreamResponse:
+        if not self._authorised(request):
+            return self._refuse()
+        ws = web.WebSocketResponse(heartbeat=1.0)   # a page gone silently is noticed in ~1 s
+        await ws.prepare(request)
+        page_id = f"page{next(self._ids)}"
+        page = self.pages[page_id] = Page(ws)
+        try:
+            for msg in self.hub.connected(page_id):
+                await ws.send_str(json.dumps(msg))
+            async for msg in ws:
+                if msg.type != WSMsgType.TEXT:
+                    continue
+                try:
+                    req = parse(msg.data)
+                except RequestError as exc:
+                    await ws.send_str(json.dumps({"type": "reply", "op": "?", "ok": False,
+                                                  "message": str(exc)}))
+                    continue
+                if req.op == "window":
+                    page.window_s = min(60.0, max(5.0, req["s"]))
+                    continue
+                if req.op == "stats":
+                    page.fps = req["fps"]
+                    continue
+                self.hub.request(page_id, req)
+        finally:
+            self.pages.pop(page_id, None)
+            self.hub.disconnected(page_id)
+        return ws
+
+    def send(self, page_id: str, msg: dict) -> None:
+        """Queue `msg` to one page (any thread)."""
+        self._post(self._send(page_id, json.dumps(msg)))
+
+    def broadcast(self, msg: dict) -> None:
+        """Queue `msg` to every page (any thread)."""
+        text = json.dumps(msg)
+        self._post(self._send_all(text))
+
+    def _post(self, coro) -> None:
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            coro.close()
+            return
+        try:
+            asyncio.run_coroutine_threadsafe(coro, loop)
+        except RuntimeError:
+            coro.close()     # the loop is stopping
+
+    async def _send(self, page_id: str, text: str) -> None:
+        page = self.pages.get(page_id)
+        if page is not None and not page.ws.closed:
+            try:
+                await page.ws.send_str(text)
+            except ConnectionError:
+                pass
+
+    async def _send_all(self, text: str) -> None:
+        for page_id in list(self.pages):
+            await self._send(page_id, text)
+
+    async def _frames(self) -> None:
+        """Plot frames at the frame rate to every page, one window computed once for all pages
+        that show it; a page still receiving its last frame skips this one (no queue grows)."""
+        next_at = time.monotonic()
+        while True:
+            next_at += self.frame_period
+            await asyncio.sleep(max(0.0, next_at - time.monotonic()))
+            if time.monotonic() - next_at > 1.0:
+                next_at = time.monotonic()     # far behind (machine stalled): do not catch up
+            if not self.pages:
+                continue
+            texts: dict[float, str] = {}
+            for page_id, page in list(self.pages.items()):
+                if page.sending or page.ws.closed:
+                    page.skipped += 1
+                    continue
+                if page.window_s not in texts:
+                    t0 = time.thread_time()
+                    frame = self.hub.frame(page.window_s)
+                    frame["type"] = "frame"
+                    texts[page.window_s] = json.dumps(frame)
+                    self.frame_seconds += time.thread_time() - t0
+                    self.frames_built += 1
+                page.sending = True
+                asyncio.get_running_loop().create_task(self._send_frame(page, texts[page.window_s]))
+
+    async def _send_frame(self, page: Page, text: str) -> None:
+        try:
+            await page.ws.send_str(text)
+            page.frames += 1
+        except ConnectionError:
+            pass
+        finally:
+            page.sending = False

@@ -1,0 +1,195 @@
+"""The control desk's ROS-free core: plot window and decimation, the jog dead-man, access rules,
+the page's requests, the tuning table (issue 14)."""
+import json
+import math
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from hyd_io_bridge.desk import access
+from hyd_io_bridge.desk.dead_man import DeadMan
+from hyd_io_bridge.desk.param_table import parameter_rows, unit_of, value_for_set
+from hyd_io_bridge.desk.plot_window import (PlotWindow, SAMPLE_FIELDS, min_max_decimate,
+                                            window_csv)
+from hyd_io_bridge.desk.requests import RequestError, parse
+
+MS = 1_000_000
+
+
+def feed(w: PlotWindow, t0_ms: int, n: int, x=lambda t: 0.25 + 0.002 * np.sin(t)) -> None:
+    stamps = [(t0_ms + i) * MS for i in range(n)]
+    ts = np.array(stamps) * 1e-9
+    rows = np.column_stack([x(ts), np.full(n, 60e5), np.full(n, 3e5), np.full(n, 50e5),
+                            np.full(n, 1e-3), np.zeros(n), np.zeros(n)])
+    w.add_reference(stamps, 0.25 + 0.002 * np.sin(ts) + 20e-6)   # e = -20 um throughout
+    w.add_samples(stamps, rows)
+    w.add_command(stamps, np.full(n, 1.5))
+
+
+def test_decimation_keeps_every_bucket_extreme_in_time_order():
+    rng = np.random.default_rng(1)
+    t = np.arange(10_000)
+    y = rng.normal(size=10_000)
+    y[1234], y[8765] = 50.0, -50.0
+    td, yd = min_max_decimate(t, y, 400)
+    assert len(td) <= 800
+    assert 50.0 in yd and -50.0 in yd
+    assert np.all(np.diff(td) >= 0)
+    short_t, short_y = min_max_decimate(t[:100], y[:100], 400)
+    assert np.array_equal(short_y, y[:100])
+
+
+def test_frame_holds_the_window_the_error_and_the_run_max():
+    w = PlotWindow(buckets=200)
+    w.set_window(5.0)
+    w.run.reset("sine")
+    w.tracking = True
+    feed(w, 0, 20_000)
+    f = w.frame()
+    t_x = f["traces"]["x"][0]
+    assert t_x[0] == pytest.approx(19.999 - 5.0) and t_x[-1] == pytest.approx(19.999)
+    e = np.array(f["traces"]["e"][1])
+    assert np.allclose(e, -20e-6, atol=1e-9)
+    assert f["run"]["max_abs_e"] == pytest.approx(20e-6, abs=1e-9)
+    assert f["run"]["samples"] == 20_000
+    assert f["last"]["p_l"] == 50e5
+    assert len(f["traces"]["u"][0]) <= 400
+    json.dumps(f)      # what goes to the page is plain JSON
+
+
+def test_window_is_clamped_and_nan_refused():
+    w = PlotWindow()
+    assert w.set_window(1.0) == 5.0 and w.set_window(600.0) == 60.0
+    with pytest.raises(ValueError):
+        w.set_window(math.nan)
+
+
+def test_a_clock_restart_clears_the_old_stamps():
+    w = PlotWindow()
+    feed(w, 10_000, 1000)
+    feed(w, 0, 100)                 # the simulator reset: time starts again at 0
+    t, _ = w.samples.since(0)
+    assert len(t) == 100 and t[-1] == 99 * MS
+
+
+def test_an_hour_at_1_khz_allocates_nothing_that_stays():
+    w = PlotWindow()
+    feed(w, 0, 61_000)          # fill the rings once
+    w.frame()
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    for k in range(36):         # 36 x 100 s batches of 20 ms = an hour of rows
+        for b in range(50):
+            feed(w, 61_000 + k * 100_000 + b * 2000, 20)   # sparse stamps: same row count
+        w.frame()
+    after = tracemalloc.take_snapshot()
+    tracemalloc.stop()
+    grown = sum(s.size_diff for s in after.compare_to(before, "filename"))
+    assert grown < 200_000, f"{grown} bytes more after an hour of rows"
+
+
+def test_csv_has_units_and_full_rate_rows():
+    w = PlotWindow()
+    feed(w, 0, 3000)
+    text = window_csv(w, 1.0)
+    lines = text.strip().split("\n")
+    assert lines[0].startswith("t_s,x_m,x_d_m,e_m,u_V,p_A_Pa")
+    assert len(lines) == 1 + 1001
+    row = dict(zip(lines[0].split(","), lines[-1].split(",")))
+    assert float(row["e_m"]) == pytest.approx(-20e-6, abs=1e-9)
+    assert float(row["u_V"]) == 1.5
+    assert len(SAMPLE_FIELDS) == 7
+
+
+def test_dead_man_zero_once_the_holds_stop():
+    dm = DeadMan(hold_timeout_s=0.12)
+    assert dm.hold("page1", 3.0, now=10.0) == ""
+    assert dm.command(10.1) == 3.0
+    assert dm.hold("page2", -3.0, now=10.1) == "another page holds the jog"
+    assert dm.hold("page1", 3.0, now=10.1) == ""        # page1 repeats its hold
+    assert dm.command(10.2) == 3.0           # 0.1 s after the hold: still held
+    assert dm.command(10.2201) == 0.0        # 0.12 s without a hold: 0 V
+    assert dm.holder is None
+    assert dm.hold("page2", -3.0, now=10.3) == ""
+    dm.release("page1", 10.31)               # another page's release changes nothing
+    assert dm.command(10.31) == -3.0
+    dm.release("page2", 10.32)
+    assert dm.command(10.32) == 0.0
+
+
+@pytest.mark.parametrize("u", [math.nan, math.inf, 10.5, -11.0])
+def test_dead_man_refuses_bad_jogs_with_zero(u):
+    dm = DeadMan()
+    dm.hold("p", 2.0, 0.0)
+    assert dm.hold("p", u, 0.01) != ""
+    assert dm.command(0.01) == 0.0
+
+
+def test_access_loopback_only_without_a_token():
+    assert access.bind_problem("127.0.0.1", "") == ""
+    assert access.bind_problem("::1", "") == ""
+    assert "desk.token" in access.bind_problem("0.0.0.0", "")
+    assert "desk.token" in access.bind_problem("192.168.1.5", "short")
+    assert access.bind_problem("192.168.1.5", "x" * 16) == ""
+    assert "IP address" in access.bind_problem("rig-pc.lab", "x" * 16)
+    assert access.token_required("0.0.0.0") and not access.token_required("127.0.0.1")
+    assert access.token_ok("abc", "abc") and not access.token_ok("abd", "abc")
+
+
+@pytest.mark.parametrize("text,reason", [
+    ("not json", "not JSON"),
+    ("[1, 2]", "JSON object"),
+    ('{"op": "explode"}', "unknown op"),
+    ('{"op": "mode"}', "missing 'n'"),
+    ('{"op": "mode", "n": 7}', "one of"),
+    ('{"op": "mode", "n": true}', "integer"),
+    ('{"op": "jog", "u": NaN}', "not a number"),
+    ('{"op": "jog", "u": "3"}', "must be a number"),
+    ('{"op": "manual", "on": 1}', "true or false"),
+    ('{"op": "trajectory", "name": ""}', "non-empty"),
+    ('{"op": "set_param", "node": "n", "name": "k1", "value": {"a": 1}}', "number, text"),
+])
+def test_bad_requests_are_refused_with_the_reason(text, reason):
+    with pytest.raises(RequestError, match=reason):
+        parse(text)
+
+
+def test_good_requests():
+    assert parse('{"op": "all_stop"}').op == "all_stop"
+    assert parse('{"op": "mode", "n": 3}')["n"] == 3
+    assert parse('{"op": "jog", "u": -2}')["u"] == -2.0
+    assert parse('{"op": "set_param", "node": "c", "name": "k1", "value": 41.5}')["value"] == 41.5
+
+
+class _Range:
+    def __init__(self, lo, hi):
+        self.from_value, self.to_value = lo, hi
+
+
+class _Desc:
+    def __init__(self, type_, description, fp=(), ir=(), read_only=False):
+        self.type, self.description, self.read_only = type_, description, read_only
+        self.floating_point_range, self.integer_range = list(fp), list(ir)
+
+
+def test_tuning_rows_show_unit_and_range_and_hide_the_graph_s_own():
+    names = ["gains.k1", "rate_hz", "use_sim_time", "qos_overrides./x.depth"]
+    descs = [_Desc(3, "first gain [1/s]", fp=[_Range(0.1, 1000.0)]),
+             _Desc(3, "control rate [Hz]", read_only=True),
+             _Desc(1, ""), _Desc(2, "")]
+    rows = parameter_rows(names, descs, [40.0, 1000.0, False, 10])
+    assert [r["name"] for r in rows] == ["gains.k1", "rate_hz"]
+    assert rows[0]["unit"] == "1/s" and rows[0]["low"] == 0.1 and rows[0]["high"] == 1000.0
+    assert rows[1]["read_only"] is True
+    assert unit_of("no unit") == ""
+
+
+def test_values_for_a_set_take_the_parameter_s_type():
+    assert value_for_set("k", 3, "41.5") == 41.5 and value_for_set("k", 3, 41) == 41.0
+    assert value_for_set("n", 2, 4.0) == 4 and value_for_set("b", 1, "true") is True
+    for code, bad in ((3, "abc"), (3, math.inf), (3, True), (2, 2.5), (1, "yes")):
+        with pytest.raises(ValueError):
+            value_for_set("p", code, bad)
+    with pytest.raises(ValueError, match="ros2 param set"):
+        value_for_set("pattern", 7, [1, 0])
