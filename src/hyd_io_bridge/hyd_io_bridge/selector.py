@@ -441,8 +441,14 @@ class Selector:
                     return self.all_stop(f"{NO_SAMPLE} {gone:.1f} s of wall time, so no "
                                          f"controller command either: wall-clock {WATCHDOG}",
                                          StopCause.NO_SAMPLE)
-                return self.all_stop(f"controller command stale (none for {wall - ref_w:.1f} s "
-                                     f"of wall time): wall-clock {WATCHDOG}", StopCause.WATCHDOG)
+                # what an operator (or a failed test) needs to tell a dead controller from
+                # answers that came but did not count: the stamps, and the fenced answers
+                ctrl = "none" if last.ctrl_stamp is None else f"{last.ctrl_stamp * 1e-6:.0f} ms"
+                return self.all_stop(
+                    f"controller command stale (none for {wall - ref_w:.1f} s of wall time; "
+                    f"last answer for the sample of {ctrl}, newest sample "
+                    f"{last.sample.stamp_ns * 1e-6:.0f} ms, {self.fenced} answers fenced): "
+                    f"wall-clock {WATCHDOG}", StopCause.WATCHDOG)
         return stale_manual
 
     def _manual_dead_man(self, wall: float) -> Optional[Actuation]:

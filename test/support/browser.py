@@ -1,0 +1,133 @@
+"""Headless Chromium driven by selenium, for the control desk's tests and benchmark.
+
+Debian's chromium and chromium-driver (/usr/bin/chromium, /usr/bin/chromedriver; test/setup_env.sh
+installs them where apt-get can). Started as the workplace's probe did: headless, no sandbox (root),
+no GPU, and without background networking (this machine's closed network refuses it, many
+connections at a time), each browser with an empty profile of its own.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable, Optional
+
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.by import By
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMEDRIVER = "/usr/bin/chromedriver"
+FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+         "--disable-quic", "--no-first-run", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--window-size=1600,1000",
+         # a page in the background must keep its timers (the jog's repeats) as a shown one
+         "--disable-background-timer-throttling", "--disable-renderer-backgrounding",
+         "--disable-backgrounding-occluded-windows")
+
+
+def missing() -> str:
+    """'' if the browser and its driver are installed, else what is missing and how to get it."""
+    gone = [p for p in (CHROMIUM, CHROMEDRIVER) if not Path(p).exists()]
+    return ("" if not gone else
+            f"{', '.join(gone)} missing: apt-get install -y chromium chromium-driver "
+            "(test/setup_env.sh does it where it can)")
+
+
+class Browser:
+    """One headless Chromium with the desk page open."""
+
+    def __init__(self, url: str):
+        self.profile = tempfile.mkdtemp(prefix="hyd-desk-chromium-")
+        opts = webdriver.ChromeOptions()
+        opts.binary_location = CHROMIUM
+        for f in FLAGS:
+            opts.add_argument(f)
+        opts.add_argument(f"--user-data-dir={self.profile}")
+        self.driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+        self.driver.set_script_timeout(10)
+        self.driver.get(url)
+
+    def el(self, element_id: str):
+        return self.driver.find_element(By.ID, element_id)
+
+    def text(self, element_id: str) -> str:
+        return self.el(element_id).text
+
+    def js(self, script: str, *args):
+        return self.driver.execute_script(script, *args)
+
+    def wait_for(self, what: Callable[[], object], timeout: float, label: str):
+        """Until what() is truthy (its value), else AssertionError naming `label`."""
+        end, last = time.monotonic() + timeout, None
+        while time.monotonic() < end:
+            try:
+                last = what()
+                if last:
+                    return last
+            except Exception as exc:  # noqa: BLE001 -- the page is still building
+                last = exc
+            time.sleep(0.05)
+        raise AssertionError(f"the page did not show {label} within {timeout} s (last: {last!r})")
+
+    def processes(self) -> list[int]:
+        """Process ids of the browser itself (chromium and its children), not the driver."""
+        driver_pid = self.driver.service.process.pid
+        out = []
+        for pid in _children(driver_pid):
+            out.append(pid)
+            out.extend(_descendants(pid))
+        return out
+
+    def signal_browser(self, sig: int) -> None:
+        for pid in self.processes():
+            try:
+                os.kill(pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def close(self) -> None:
+        try:
+            self.signal_browser(signal.SIGCONT)     # a frozen one must be able to die
+            self.driver.quit()
+        except Exception:  # noqa: BLE001 -- a killed browser cannot be quit politely
+            try:
+                self.driver.service.stop()
+            except Exception:  # noqa: BLE001
+                pass
+            for pid in self.processes():
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+        shutil.rmtree(self.profile, ignore_errors=True)
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return []
+    return [int(p) for p in text.split()]
+
+
+def _descendants(pid: int) -> list[int]:
+    out = []
+    for c in _children(pid):
+        out.append(c)
+        out.extend(_descendants(c))
+    return out
+
+
+def desk_url(output: Callable[[], str], timeout: float = 20.0) -> Optional[str]:
+    """The page's URL from a desk process's log line 'control desk on http://...'."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        for line in output().splitlines():
+            if "control desk on http://" in line:
+                return line.split("control desk on ", 1)[1].split()[0]
+        time.sleep(0.1)
+    return None
