@@ -2,8 +2,8 @@
 # rig and the I/O bridge), the selector, and the controller or what runs in its place (PID,
 # relay identification, the composed process). Each raises itself -- all its threads -- to
 # SCHED_FIFO on its CPU and locks its memory once it is up (hyd_msgs_util/realtime.py), as ros2_control's
-# controller manager does; the recorder, the reference node, evaluators and panels stay at the
-# normal priority. Where the OS refuses (no root / CAP_SYS_NICE and no rtprio limit), the node
+# controller manager does; the recorder and evaluators stay at the normal priority, the reference
+# node and the control desk at nice -10 (their `nice` parameter: ahead of a browser). Where the OS refuses (no root / CAP_SYS_NICE and no rtprio limit), the node
 # says so once and runs on at the normal priority. Read-only; per node: a section named after it.
 # A loop node in lockstep or on use_sim_time runs at the normal priority on any CPU whatever this
 # says (node_main.paced_by_the_simulator): a lockstep loop has no real time to keep.

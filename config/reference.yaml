@@ -11,4 +11,6 @@ reference:
       max_acceleration: 0.1      # m/s^2, largest accepted reference acceleration
       speed_fraction: 1.0        # accepted speed: this fraction of K_Q alpha_max / A1 = 12.7 mm/s
       stroke_margin: 0.001       # m, keep the reference this far from both end stops
+    nice: -10                    # every thread: ahead of a browser or other work on a contested CPU
+                                 # (the controller waits for these points), behind the loop (read-only)
     start_tolerance: 0.0005      # m, a start needs the piston this close to the trajectory's start

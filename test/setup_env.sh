@@ -24,6 +24,25 @@ if [ "$want" != "$have" ]; then
   echo "$want" > "$VENV/.hyd-rig-requirements"
 fi
 
+# the control desk's plotting library (npm, src/hyd_io_bridge/package.json) before the build
+# copies it into the package; and Debian's chromium + chromium-driver for the desk's browser tests
+DESK="$HYD_RIG_ROOT/src/hyd_io_bridge"
+want_js="$(sha256sum "$DESK/package-lock.json" | cut -d' ' -f1)"
+if [ "$want_js" != "$(cat "$DESK/node_modules/.hyd-rig-lock" 2>/dev/null || true)" ]; then
+  command -v npm >/dev/null || { say "npm is needed for the desk's plotting library (apt-get install -y npm)"; exit 1; }
+  say "installing the desk's plotting library (npm ci in src/hyd_io_bridge)"
+  (cd "$DESK" && npm ci --no-audit --no-fund --loglevel=error >/dev/null)
+  echo "$want_js" > "$DESK/node_modules/.hyd-rig-lock"
+fi
+if [ ! -x /usr/bin/chromium ] || [ ! -x /usr/bin/chromedriver ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    say "installing chromium and chromium-driver (the desk's browser tests)"
+    apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null
+  else
+    say "chromium / chromium-driver missing and not installable here: the desk's browser tests will fail (apt-get install -y chromium chromium-driver)"
+  fi
+fi
+
 # shellcheck disable=SC1091
 set +u; . "$VENV/bin/activate"; set -u
 cd "$HYD_RIG_ROOT"

@@ -18,9 +18,10 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-pymodbus</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- the control desk: its web server and its plots (plotly.min.js from the package) -->
+  <!-- the control desk: its web server; its plotting library uPlot comes from npm at build time
+       (package.json here: `npm ci`, then setup.py copies it into the package) -->
   <exec_depend>python3-aiohttp</exec_depend>
-  <exec_depend>python3-plotly</exec_depend>
+  <build_depend>npm</build_depend>
 
   <test_depend>python3-pytest</test_depend>
   <!-- the desk's browser tests: selenium driving Debian's chromium + chromium-driver -->

@@ -75,12 +75,7 @@ class Browser:
 
     def processes(self) -> list[int]:
         """Process ids of the browser itself (chromium and its children), not the driver."""
-        driver_pid = self.driver.service.process.pid
-        out = []
-        for pid in _children(driver_pid):
-            out.append(pid)
-            out.extend(_descendants(pid))
-        return out
+        return _descendants(self.driver.service.process.pid)
 
     def signal_browser(self, sig: int) -> None:
         for pid in self.processes():
@@ -106,19 +101,33 @@ class Browser:
         shutil.rmtree(self.profile, ignore_errors=True)
 
 
+def _parents() -> dict[int, int]:
+    """pid -> parent pid of every process (from /proc/<pid>/stat: a child forked by any thread
+    of its parent, which /proc/<pid>/task/<pid>/children would miss)."""
+    out = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        # the command name is in parentheses and may hold spaces: the fields after its ')'
+        out[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    return out
+
+
 def _children(pid: int) -> list[int]:
-    try:
-        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
-    except OSError:
-        return []
-    return [int(p) for p in text.split()]
+    return [p for p, parent in _parents().items() if parent == pid]
 
 
 def _descendants(pid: int) -> list[int]:
-    out = []
-    for c in _children(pid):
-        out.append(c)
-        out.extend(_descendants(c))
+    parents = _parents()
+    out, frontier = [], [pid]
+    while frontier:
+        kids = [p for p, parent in parents.items() if parent in frontier]
+        out.extend(kids)
+        frontier = kids
     return out
 
 

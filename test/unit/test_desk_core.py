@@ -10,8 +10,8 @@ import pytest
 from hyd_io_bridge.desk import access
 from hyd_io_bridge.desk.dead_man import DeadMan
 from hyd_io_bridge.desk.param_table import parameter_rows, unit_of, value_for_set
-from hyd_io_bridge.desk.plot_window import (PlotWindow, SAMPLE_FIELDS, min_max_decimate,
-                                            window_csv)
+from hyd_io_bridge.desk.plot_window import (PlotWindow, SAMPLE_FIELDS, bucket_min_max,
+                                            bucket_times, window_csv)
 from hyd_io_bridge.desk.requests import RequestError, parse
 
 MS = 1_000_000
@@ -27,17 +27,20 @@ def feed(w: PlotWindow, t0_ms: int, n: int, x=lambda t: 0.25 + 0.002 * np.sin(t)
     w.add_command(stamps, np.full(n, 1.5))
 
 
-def test_decimation_keeps_every_bucket_extreme_in_time_order():
+def test_buckets_keep_every_extreme_in_time_order_on_one_axis():
     rng = np.random.default_rng(1)
-    t = np.arange(10_000)
+    t = np.arange(10_000) * MS
     y = rng.normal(size=10_000)
     y[1234], y[8765] = 50.0, -50.0
-    td, yd = min_max_decimate(t, y, 400)
-    assert len(td) <= 800
-    assert 50.0 in yd and -50.0 in yd
-    assert np.all(np.diff(td) >= 0)
-    short_t, short_y = min_max_decimate(t[:100], y[:100], 400)
-    assert np.array_equal(short_y, y[:100])
+    y[5000:5100] = np.nan                       # a gap
+    v = bucket_min_max(t, y, 0, 10_000 * MS / 400, 400)
+    assert len(v) == 800 and len(bucket_times(0, 25 * MS, 400)) == 800
+    assert 50.0 in v and -50.0 in v
+    k = 1234 // 25                              # bucket of the peak: (first, second) in order
+    assert v[2 * k + 1] == 50.0 or v[2 * k] == 50.0
+    assert np.isnan(v[2 * (5025 // 25)])        # a bucket with no finite value is empty
+    w = bucket_min_max(np.array([0, 1]) * MS, np.array([3.0, 1.0]), 0, 10 * MS, 4)
+    assert w[0] == 3.0 and w[1] == 1.0 and np.isnan(w[2:]).all()   # max came first
 
 
 def test_frame_holds_the_window_the_error_and_the_run_max():
@@ -47,15 +50,14 @@ def test_frame_holds_the_window_the_error_and_the_run_max():
     w.tracking = True
     feed(w, 0, 20_000)
     f = w.frame()
-    t_x = f["traces"]["x"][0]
-    assert t_x[0] == pytest.approx(19.999 - 5.0) and t_x[-1] == pytest.approx(19.999)
-    e = np.array(f["traces"]["e"][1])
-    assert np.allclose(e, -20e-6, atol=1e-9)
+    assert len(f["t"]) == 400 and all(len(v) == 400 for v in f["traces"].values())
+    assert f["t"][0] == pytest.approx(19.999 - 5.0) and f["t"][-1] < 19.999
+    e = np.array([v for v in f["traces"]["e"] if v is not None])
+    assert len(e) >= 398 and np.allclose(e, -20e-6, atol=1e-9)
     assert f["run"]["max_abs_e"] == pytest.approx(20e-6, abs=1e-9)
     assert f["run"]["samples"] == 20_000
     assert f["last"]["p_l"] == 50e5
-    assert len(f["traces"]["u"][0]) <= 400
-    json.dumps(f)      # what goes to the page is plain JSON
+    json.dumps(f, allow_nan=False)      # what goes to the page is plain JSON
 
 
 def test_window_is_clamped_and_nan_refused():
@@ -94,11 +96,12 @@ def test_csv_has_units_and_full_rate_rows():
     feed(w, 0, 3000)
     text = window_csv(w, 1.0)
     lines = text.strip().split("\n")
-    assert lines[0].startswith("t_s,x_m,x_d_m,e_m,u_V,p_A_Pa")
+    assert lines[0].startswith("stamp_ns,t_s,x_m,x_d_m,e_m,u_V,p_A_Pa")
     assert len(lines) == 1 + 1001
     row = dict(zip(lines[0].split(","), lines[-1].split(",")))
     assert float(row["e_m"]) == pytest.approx(-20e-6, abs=1e-9)
     assert float(row["u_V"]) == 1.5
+    assert int(row["stamp_ns"]) == 2999 * MS and float(row["t_s"]) == pytest.approx(2.999)
     assert len(SAMPLE_FIELDS) == 7
 
 
@@ -193,3 +196,15 @@ def test_values_for_a_set_take_the_parameter_s_type():
             value_for_set("p", code, bad)
     with pytest.raises(ValueError, match="ros2 param set"):
         value_for_set("pattern", 7, [1, 0])
+
+
+def test_since_gives_the_rows_in_time_order_across_the_ring_s_wrap():
+    from hyd_io_bridge.desk.plot_window import Stream
+    s = Stream(("a",), 100)
+    for start in range(0, 250, 30):                  # wraps twice, in uneven batches
+        stamps = list(range(start, min(start + 30, 250)))
+        s.add(stamps, np.array(stamps, dtype=float).reshape(-1, 1))
+    for t0 in (0, 150, 160, 199, 200, 230, 249, 250):
+        t, v = s.since(t0)
+        want = np.arange(max(t0, 150), 250)
+        assert np.array_equal(t, want) and np.array_equal(v[:, 0], want), t0

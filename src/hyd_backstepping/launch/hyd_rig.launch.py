@@ -2,6 +2,7 @@
 
     ros2 launch hyd_backstepping hyd_rig.launch.py [lockstep:=true] [virtual_rig:=true]
         [composed:=true] [controller:=backstepping|pid|identification] [record:=<dir>]
+        [desk:=true]
         [params_file:=<your overrides.yaml>] [config_dir:=<dir with config/*.yaml>]
 
 Starts the nodes hyd_backstepping.graph.spec.graph_nodes lists -- the same ones, with the same
@@ -24,6 +25,7 @@ ARGUMENTS = {
     "composed": ("false", "simulator, reference and controller in one process"),
     "controller": ("backstepping", "backstepping, pid or identification"),
     "record": ("", "record the graph's topics into a bag under this directory ('' = no)"),
+    "desk": ("false", "the operator's web control desk too (http://127.0.0.1:8090/)"),
     "params_file": ("", "a ROS parameter file overriding the config defaults ('' = none)"),
     "config_dir": ("", "directory of the config/*.yaml defaults ('' = the installed ones)"),
 }
@@ -42,7 +44,8 @@ def _nodes(context):
     record = arg["record"]
     specs = graph_nodes(lockstep=_flag(arg["lockstep"]), composed=_flag(arg["composed"]),
                         virtual_rig=_flag(arg["virtual_rig"]), controller=arg["controller"],
-                        recorder_params={"output_dir": record, "prefix": "graph"} if record else None)
+                        recorder_params={"output_dir": record, "prefix": "graph"} if record else None,
+                        desk_params={} if _flag(arg["desk"]) else None)
     actions = []
     if arg["config_dir"]:
         actions.append(SetEnvironmentVariable("HYD_RIG_CONFIG_DIR", arg["config_dir"]))

@@ -17,6 +17,12 @@ PRIORITY = "realtime.thread_priority"
 LOCK_MEMORY = "realtime.lock_memory"
 CPU_AFFINITY = "realtime.cpu_affinity"
 
+NICE_DEF = ParamDef("nice", "niceness of every thread of this process (negative: ahead of a "
+                    "browser or other work on a contested CPU, never ahead of the loop's "
+                    "SCHED_FIFO processes)", "", -20, 19, read_only=True, kind=int)
+"""For the nodes beside the loop that it waits for or that guard it -- the reference node (the
+controller waits for its points), the control desk (the jog's dead-man) -- see realtime.renice."""
+
 RATE_DEF = ParamDef("rate_hz", "control rate (= sample rate)", "Hz", 10.0, 10000.0, read_only=True)
 
 REALTIME_DEFS = (

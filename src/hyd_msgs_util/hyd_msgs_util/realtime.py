@@ -75,6 +75,27 @@ def thread_ids(pid: int = 0) -> list[int]:
         return []
 
 
+def renice(nice: int, pid: int = 0) -> Optional[str]:
+    """Every thread of process `pid` (0: this one) at niceness `nice` (SCHED_OTHER: a larger share
+    of a contested CPU, never before a SCHED_FIFO thread); threads created later inherit it from
+    their creator. None, or why the OS refused (a negative niceness needs root, CAP_SYS_NICE or a
+    nice limit)."""
+    for tid in thread_ids(pid):
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+        except ProcessLookupError:
+            continue   # a thread that ended meanwhile
+        except OSError as exc:
+            return f"niceness {nice} refused: {exc.strerror} (nice limit {_nice_limit()})"
+    return None
+
+
+def _nice_limit() -> str:
+    import resource
+    soft, _ = resource.getrlimit(resource.RLIMIT_NICE)
+    return "unlimited" if soft == resource.RLIM_INFINITY else str(20 - soft)
+
+
 def scheduling_of(tid: int) -> tuple[int, int]:
     """(policy, priority) of thread `tid`, e.g. (os.SCHED_FIFO, 50)."""
     return os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority

@@ -2,6 +2,7 @@
 
     ros2 run hyd_backstepping graph [--lockstep] [--virtual-rig] [--composed]
                                     [--controller backstepping|pid|identification] [--record DIR]
+                                    [--desk] [--desk-port PORT]
 
 The equivalent of `ros2 launch hyd_backstepping hyd_rig.launch.py` where the `launch` tools are
 not installed (this project's venv set-up): the same nodes (graph_spec.graph_nodes), one process
@@ -40,6 +41,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--controller", choices=sorted(CONTROLLERS), default="backstepping")
     parser.add_argument("--record", metavar="DIR", default="",
                         help="record the graph's topics into a bag under DIR")
+    parser.add_argument("--desk", action="store_true",
+                        help="the operator's web control desk too (http://127.0.0.1:8090/)")
+    parser.add_argument("--desk-port", type=int, default=None,
+                        help="the desk's TCP port (default: config/control_desk.yaml)")
     parser.add_argument("--exit-on-failure", action="store_true",
                         help="stop the whole graph when one node ends by itself")
     opts = parser.parse_args(argv)
@@ -49,8 +54,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     recorder = ({"output_dir": str(Path(opts.record).resolve()), "prefix": "graph"}
                 if opts.record else None)
     try:
+        desk = None
+        if opts.desk or opts.desk_port is not None:
+            desk = {} if opts.desk_port is None else {"desk.port": opts.desk_port}
         specs = graph_nodes(opts.lockstep, opts.composed, opts.virtual_rig, opts.controller,
-                            recorder_params=recorder)
+                            recorder_params=recorder, desk_params=desk)
     except GraphError as exc:
         print(f"graph: {exc}", file=sys.stderr, flush=True)
         return 2

@@ -39,7 +39,8 @@ class NodeSpec:
 
 def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: bool = False,
                 controller: str = "backstepping", controller_params: Optional[dict] = None,
-                recorder_params: Optional[dict] = None) -> list[NodeSpec]:
+                recorder_params: Optional[dict] = None,
+                desk_params: Optional[dict] = None) -> list[NodeSpec]:
     """The nodes of one graph variant, in start order.
 
     Simulator (or `virtual_rig`: the plant behind a Modbus TCP server and the I/O bridge in front
@@ -47,7 +48,9 @@ def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: boo
     command reaches the pump only through the selector. `composed`: simulator, reference and
     backstepping controller in one process and executor. `controller`: a key of CONTROLLERS (the
     relay identification needs no reference node). `recorder_params`: record the run (the
-    recorder starts first, so that it has matched the publishers before anything moves)."""
+    recorder starts first, so that it has matched the publishers before anything moves).
+    `desk_params`: the operator's control desk too (last: it only requests, through the
+    selector and the other nodes' services)."""
     if controller not in CONTROLLERS:
         raise GraphError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
     if composed and (controller != "backstepping" or virtual_rig):
@@ -55,10 +58,12 @@ def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: boo
     nodes: list[NodeSpec] = []
     if recorder_params is not None:
         nodes.append(NodeSpec("hyd_msgs_util", "recorder", dict(recorder_params)))
+    desk = [] if desk_params is None else [NodeSpec("hyd_io_bridge", "control_desk",
+                                                     dict(desk_params))]
     if composed:
         nodes.append(NodeSpec("hyd_backstepping", "composed", {},
                               ("--lockstep",) if lockstep else ()))
-        return nodes
+        return nodes + desk
     sim_time = {"use_sim_time": lockstep}
     if virtual_rig:
         nodes.append(NodeSpec("hyd_io_bridge", "virtual_rig", {"lockstep": lockstep}))
@@ -69,7 +74,7 @@ def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: boo
     if controller != "identification":
         nodes.append(NodeSpec("hyd_backstepping", "reference", sim_time))
     nodes.append(controller_spec(lockstep, controller, controller_params))
-    return nodes
+    return nodes + desk
 
 
 def controller_spec(lockstep: bool, controller: str = "backstepping",

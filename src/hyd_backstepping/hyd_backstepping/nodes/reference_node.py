@@ -28,6 +28,8 @@ from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.config_files import config_path
 from hyd_msgs_util.node_main import run_node
 from hyd_msgs_util.rig_errors import StartupError
+from hyd_msgs_util.loop_params import NICE_DEF
+from hyd_msgs_util.realtime import renice
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
 from hyd_msgs_util.units import NS_PER_S
 from hyd_plant_sim.model_params import model_param_defs
@@ -52,6 +54,7 @@ PARAM_DEFS = (
     ParamDef("limits.speed_fraction", "accepted speed as a fraction of K_Q alpha_max / A1", "",
              0.1, 1.0),
     ParamDef("limits.stroke_margin", "keep the reference this far from both end stops", "m", 0.0, 0.1),
+    NICE_DEF,
     ParamDef("start_tolerance", "a start is refused unless the piston is this close to the start",
              "m", 1e-6, 0.05),
 )
@@ -90,6 +93,12 @@ class ReferenceNode(Node):
         self._bad_samples = 0
         self._last_status = ""
         self._publish_status()
+        # The controller waits for these points: a browser drawing on the same two cores (the
+        # control desk's page) starved this node past the 0.2 s lead once -- 0 V faults, then a
+        # watchdog trip. Ahead of such work, behind the loop's SCHED_FIFO processes.
+        refused = renice(v["nice"])
+        if refused:
+            self.get_logger().warning(f"{refused}: the reference runs at the normal priority")
         self.get_logger().info(f"reference up: {len(trajectories)} trajectories from {path}; "
                                f"selected {v['trajectory']}")
 

@@ -37,6 +37,8 @@ import yaml
 from hyd_msgs_util import contract, messages
 from hyd_msgs_util.config_files import ConfigError, config_path, load_yaml
 from hyd_msgs_util.node_main import run_node
+from hyd_msgs_util.loop_params import NICE_DEF
+from hyd_msgs_util.realtime import renice
 from hyd_msgs_util.rig_errors import StartupError
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
 from hyd_msgs_util.valve_modes import default_mode_table
@@ -46,7 +48,7 @@ from .dead_man import JOG_REPEAT_S, DeadMan
 from .param_table import parameter_rows, value_for_set
 from .plot_window import PlotWindow, window_csv
 from .requests import Request
-from .web_server import DeskServer
+from .web_server import DeskServer, missing_assets
 
 NODE_NAME = "control_desk"
 REQUEST_POLL_S = 0.01
@@ -65,6 +67,7 @@ PARAM_DEFS = (
              read_only=True),
     ParamDef("desk.hold_timeout_s", "a jog not repeated by its page for this long falls to 0 V",
              "s", 0.06, 0.15, read_only=True),
+    NICE_DEF,
     ParamDef("desk.manual_period_s", "the manual command is sent this often while manual is on",
              "s", 0.02, 0.1, read_only=True),
 )
@@ -81,7 +84,7 @@ class ControlDeskNode(Node):
         super().__init__(NODE_NAME, **node_options)
         self.params = ParameterBinder(self, PARAM_DEFS, CONFIG_FILES)
         v = self.params.values
-        problem = access.bind_problem(v["desk.host"], v["desk.token"])
+        problem = access.bind_problem(v["desk.host"], v["desk.token"]) or missing_assets()
         if problem:
             raise StartupError(problem)
         self.log = self.get_logger()
@@ -150,6 +153,13 @@ class ControlDeskNode(Node):
         except OSError as exc:
             raise StartupError(f"the desk cannot serve on {v['desk.host']}:{v['desk.port']}: "
                                f"{exc.strerror or exc}") from None
+        # The jog's dead-man runs here: a browser drawing beside it (on the rig PC, on the same
+        # two cores as the loop) starved the desk for 1.3 s once -- a held jog's 0 V came that
+        # late. At nice -10 it gets ~90 % of a CPU it contends for with the browser (nice 0).
+        refused = renice(v["nice"])
+        if refused:
+            self.log.warning(f"{refused}: the desk runs at the normal priority, a busy browser "
+                             "beside it can delay the jog's dead-man")
         shown = url + ("?token=<desk.token>" if access.token_required(v["desk.host"]) else "")
         self.log.info(f"control desk on {shown} (jog dead-man {v['desk.hold_timeout_s']:g} s)")
 

@@ -62,34 +62,62 @@ class Stream:
         return int(self.t[(self.count - 1) % self.capacity]) if self.count else None
 
     def since(self, t0_ns: int) -> tuple[np.ndarray, np.ndarray]:
-        """(stamps, values) in time order of the rows at or after t0_ns."""
+        """(stamps, values) in time order of the rows at or after t0_ns -- copies of those rows
+        only (a frame asks for its window 25 times a second, not for the whole ring)."""
         n = min(self.count, self.capacity)
         if n == 0:
             return self.t[:0], self.v[:0]
-        start = (self.count - n) % self.capacity
-        order = (np.arange(n) + start) % self.capacity
-        t, v = self.t[order], self.v[order]
-        k = int(np.searchsorted(t, t0_ns, side="left"))
-        return t[k:], v[k:]
+        end = self.count % self.capacity            # one past the newest row
+        if n < self.capacity or end == 0:
+            k = int(np.searchsorted(self.t[:n], t0_ns, side="left"))   # not wrapped yet
+            return self.t[k:n].copy(), self.v[k:n].copy()
+        # full ring, wrapped: rows end..capacity-1 are older than rows 0..end-1
+        if t0_ns <= self.t[self.capacity - 1]:
+            k = end + int(np.searchsorted(self.t[end:], t0_ns, side="left"))
+            return (np.concatenate([self.t[k:], self.t[:end]]),
+                    np.concatenate([self.v[k:], self.v[:end]]))
+        k = int(np.searchsorted(self.t[:end], t0_ns, side="left"))
+        return self.t[k:end].copy(), self.v[k:end].copy()
 
 
-def min_max_decimate(t: np.ndarray, y: np.ndarray, buckets: int) -> tuple[np.ndarray, np.ndarray]:
-    """At most 2 * `buckets` points of (t, y) that keep each bucket's minimum and maximum in time
-    order (NaN rows dropped first); fewer points than that are returned as they are."""
-    ok = np.isfinite(y)
-    t, y = t[ok], y[ok]
-    n = len(y)
-    if n <= 2 * buckets:
-        return t, y
-    k = -(-n // buckets)                 # rows per bucket
-    m = -(-n // k)                       # buckets used
-    padded = np.concatenate([y, np.full(m * k - n, np.nan)]).reshape(m, k)
-    i_min, i_max = np.nanargmin(padded, axis=1), np.nanargmax(padded, axis=1)
-    base = np.arange(m) * k
-    pick = np.empty(2 * m, dtype=np.int64)
-    pick[0::2] = base + np.minimum(i_min, i_max)   # each pair in time order
-    pick[1::2] = base + np.maximum(i_min, i_max)
-    return t[pick], y[pick]
+def bucket_min_max(t: np.ndarray, y: np.ndarray, t0: int, dt: float, buckets: int) -> np.ndarray:
+    """Each of `buckets` time buckets of width `dt` [ns] from `t0`: its minimum and maximum in
+    time order, as 2 * `buckets` values (NaN for a bucket without a finite value); `y` one trace
+    (n,) or several on the same stamps (n, m) -> (2 * buckets, m). Every trace of a frame is
+    reduced onto the same buckets, so all share one time axis (bucket_times) and no peak of a
+    1 kHz signal is lost however few points the browser draws."""
+    y = np.asarray(y, dtype=float)
+    one = y.ndim == 1
+    y = y.reshape(len(y), -1)
+    out = np.full((2 * buckets, y.shape[1]), np.nan)
+    if len(y):
+        k = np.clip(((t - t0) // dt).astype(np.int64), 0, buckets - 1)
+        starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+        lengths = np.diff(np.r_[starts, len(y)])
+        # fmin/fmax: a NaN (a channel not measured) is passed over, an all-NaN bucket stays NaN
+        lo, hi = np.fmin.reduceat(y, starts, axis=0), np.fmax.reduceat(y, starts, axis=0)
+        n = len(y)
+        idx = np.arange(n)[:, None]
+        first_lo = np.minimum.reduceat(np.where(y == np.repeat(lo, lengths, axis=0), idx, n),
+                                       starts, axis=0)
+        first_hi = np.minimum.reduceat(np.where(y == np.repeat(hi, lengths, axis=0), idx, n),
+                                       starts, axis=0)
+        lo_first = first_lo <= first_hi
+        bucket = k[starts]
+        out[2 * bucket] = np.where(lo_first, lo, hi)
+        out[2 * bucket + 1] = np.where(lo_first, hi, lo)
+    return out[:, 0] if one else out
+
+
+def _plain(v: np.ndarray) -> list:
+    """A trace for JSON: rounded to 1e-9 of its unit, NaN as None (an empty bucket: a gap)."""
+    return [None if x != x else x for x in np.round(v, 9).tolist()]   # x != x: NaN
+
+
+def bucket_times(t0: int, dt: float, buckets: int) -> np.ndarray:
+    """The shared time axis of bucket_min_max [ns]: each bucket's start and middle."""
+    starts = t0 + dt * np.arange(buckets)
+    return np.column_stack([starts, starts + dt / 2]).ravel()
 
 
 @dataclass
@@ -116,6 +144,7 @@ class PlotWindow:
         self.window_s = 10.0
         self.run = RunError()
         self.tracking = False       # a trajectory runs: its samples count into `run`
+        self.origin_ns: Optional[int] = None   # the plots' t = 0: the first stamp since a clear
 
     def set_window(self, seconds: float) -> float:
         """The window shown [s], clamped to WINDOW_MIN_S..WINDOW_MAX_S; ValueError if not finite."""
@@ -128,6 +157,7 @@ class PlotWindow:
         """The rig's clock restarted (a simulator reset): the old stamps mean nothing now."""
         for s in (self.samples, self.reference, self.command):
             s.clear()
+        self.origin_ns = None
 
     def _restarted(self, stream: Stream, first: int) -> bool:
         newest = stream.newest
@@ -138,6 +168,8 @@ class PlotWindow:
         if stamps and self._restarted(self.samples, stamps[0]):
             self.clear()
         values = np.array(list(rows), dtype=float).reshape(len(stamps), len(SAMPLE_FIELDS))
+        if stamps and self.origin_ns is None:
+            self.origin_ns = int(stamps[0])
         self.samples.add(stamps, values)
         if self.tracking:
             self._count_error(np.asarray(stamps, dtype=np.int64), values[:, 0])
@@ -186,22 +218,26 @@ class PlotWindow:
         return t[hit], x[hit] - x_d[k[hit], 0]
 
     def frame(self) -> dict:
-        """The window's traces, decimated: {name: [t_s list, y list]} in SI units, times in
-        seconds on the sample clock, plus the window's end and the run's max |e|."""
+        """The window decimated onto `buckets` time buckets (bucket_min_max): one time axis `t`
+        [s since origin_ns] shared by every trace (SI units, None where a bucket is empty), the
+        newest sample's values, the window's end and the run's max |e|."""
         end = self.samples.newest
         if end is None:
             end = max((s.newest for s in (self.reference, self.command) if s.newest is not None),
                       default=0)
-        t0 = end - int(self.window_s * NS_PER_S)
+        span = int(self.window_s * NS_PER_S)
+        t0 = end - span
+        dt = span / self.buckets
+        origin = self.origin_ns if self.origin_ns is not None else 0
         traces: dict[str, list] = {}
 
         def put(name: str, t: np.ndarray, y: np.ndarray) -> None:
-            td, yd = min_max_decimate(t, y, self.buckets)
-            traces[name] = [np.round(td * 1e-9, 4).tolist(), np.round(yd, 9).tolist()]
+            traces[name] = _plain(bucket_min_max(t, y, t0, dt, self.buckets))
 
         ts, vs = self.samples.since(t0)
+        reduced = bucket_min_max(ts, vs[:, :len(SAMPLE_TRACES)], t0, dt, self.buckets)
         for i, name in enumerate(SAMPLE_TRACES):
-            put(name, ts, vs[:, i])
+            traces[name] = _plain(reduced[:, i])
         tr, xr = self.reference.since(t0)
         put("x_d", tr, xr[:, 0])
         te, e = self.error(ts, vs[:, 0])
@@ -211,18 +247,21 @@ class PlotWindow:
         last = None
         if len(ts):
             last = dict(zip(SAMPLE_FIELDS, (float(v) if np.isfinite(v) else None for v in vs[-1])))
-        return {"t_end": end * 1e-9, "window_s": self.window_s, "traces": traces,
-                "last": last, "run": {"trajectory": self.run.trajectory,
-                                      "max_abs_e": self.run.max_abs, "samples": self.run.samples}}
+        t_axis = np.round((bucket_times(t0, dt, self.buckets) - origin) * 1e-9, 5).tolist()
+        return {"t_end": (end - origin) * 1e-9, "window_s": self.window_s, "t": t_axis,
+                "traces": traces, "last": last,
+                "run": {"trajectory": self.run.trajectory, "max_abs_e": self.run.max_abs,
+                        "samples": self.run.samples}}
 
 
-CSV_COLUMNS = ("t_s", "x_m", "x_d_m", "e_m", "u_V", "p_A_Pa", "p_B_Pa", "p_L_Pa", "alpha_m",
+CSV_COLUMNS = ("stamp_ns", "t_s", "x_m", "x_d_m", "e_m", "u_V", "p_A_Pa", "p_B_Pa", "p_L_Pa", "alpha_m",
                "end_left", "end_right")
 
 
 def window_csv(window: PlotWindow, seconds: float) -> str:
     """The last `seconds` of samples at full rate with x_d, e and u of the same stamps (empty
-    where none came), as CSV with units in the column names."""
+    where none came), as CSV with units in the column names; stamp_ns is the sample's own stamp,
+    t_s the plots' time."""
     seconds = min(WINDOW_MAX_S, max(0.0, seconds)) if math.isfinite(seconds) else WINDOW_MAX_S
     end = window.samples.newest or 0
     t, v = window.samples.since(end - int(seconds * NS_PER_S))
@@ -240,8 +279,9 @@ def window_csv(window: PlotWindow, seconds: float) -> str:
         return out
 
     x_d, u = at(window.reference), at(window.command)
-    cols = [t * 1e-9, v[:, 0], x_d, v[:, 0] - x_d, u, v[:, 1], v[:, 2], v[:, 3], v[:, 4],
+    origin = window.origin_ns or 0
+    cols = [(t - origin) * 1e-9, v[:, 0], x_d, v[:, 0] - x_d, u, v[:, 1], v[:, 2], v[:, 3], v[:, 4],
             v[:, 5], v[:, 6]]
-    for row in zip(*cols):
-        lines.append(",".join("" if not np.isfinite(c) else f"{c:.9g}" for c in row))
+    for stamp, row in zip(t, zip(*cols)):
+        lines.append(f"{stamp}," + ",".join("" if not np.isfinite(c) else f"{c:.9g}" for c in row))
     return "\n".join(lines) + "\n"

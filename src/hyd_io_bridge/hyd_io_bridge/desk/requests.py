@@ -33,6 +33,7 @@ FIELDS: dict[str, dict[str, type]] = {
     "params": {"node": str},
     "window": {"s": float},
     "stats": {"fps": float},
+    "frame_ack": {},
 }
 
 

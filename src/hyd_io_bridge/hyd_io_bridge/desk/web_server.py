@@ -1,9 +1,9 @@
 """The desk's web server: the page, its assets, a websocket per page, CSV of the plot window.
 aiohttp on an asyncio loop in a thread of its own; no rclpy import (the node hands it a `Hub`).
 
-Routes: `/` the page, `/static/*` its script and style (installed with the package),
-`/vendor/plotly.min.js` the plotting library (from the plotly package of the environment: nothing
-is fetched at run time), `/ws` the live connection, `/window.csv` the plot window at full rate.
+Routes: `/` the page, `/static/*` its script and style and, in `static/vendor/`, the plotting
+library uPlot (installed with the package: nothing is fetched at run time), `/ws` the live
+connection, `/window.csv` the plot window at full rate.
 Where a token is required (access.py) every route but the static assets checks it: the query's
 `token=` (the link an operator is handed) or the cookie the page then holds.
 """
@@ -26,15 +26,21 @@ from .requests import RequestError, parse
 
 STATIC = Path(str(resources.files(__package__) / "static"))
 TOKEN_COOKIE = "hyd_desk_token"
+HEARTBEAT_S = 5.0
+"""A ping to every page this often [s]; no pong within half of it closes the connection."""
 
 
-def plotly_js() -> Path:
-    """plotly.min.js of the installed plotly package (its package_data)."""
-    import plotly
-    path = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
-    if not path.is_file():
-        raise FileNotFoundError(f"plotly.min.js not found at {path}: reinstall plotly")
-    return path
+VENDOR_FILES = ("uPlot.iife.min.js", "uPlot.min.css")
+
+
+def missing_assets() -> str:
+    """'' if the page's files are installed, else which are not and how to get them."""
+    gone = [n for n in ("index.html", "desk.js", "desk.css") if not (STATIC / n).is_file()]
+    gone += [f"vendor/{n}" for n in VENDOR_FILES if not (STATIC / "vendor" / n).is_file()]
+    if not gone:
+        return ""
+    return (f"the desk's page files {', '.join(gone)} are not installed in {STATIC}: run `npm ci` "
+            "in src/hyd_io_bridge before colcon build (test/setup_env.sh does both)")
 
 
 class Hub(Protocol):
@@ -49,7 +55,8 @@ class Hub(Protocol):
 
 @dataclass
 class Page:
-    """One open page: its websocket, the plot window it shows, whether a frame is on its way."""
+    """One open page: its websocket, the plot window it shows, whether a frame is on its way (sent
+    and not yet acknowledged by the page)."""
 
     ws: web.WebSocketResponse
     window_s: float = 10.0
@@ -124,7 +131,6 @@ class DeskServer:
         app.router.add_get("/", self._index)
         app.router.add_get("/ws", self._websocket)
         app.router.add_get("/window.csv", self._csv)
-        app.router.add_get("/vendor/plotly.min.js", self._plotly)
         app.router.add_static("/static/", STATIC, follow_symlinks=False)
         self._runner = web.AppRunner(app, access_log=None)
         await self._runner.setup()
@@ -162,9 +168,6 @@ class DeskServer:
                             samesite="Strict")
         return resp
 
-    async def _plotly(self, request: web.Request) -> web.StreamResponse:
-        return web.FileResponse(plotly_js(), headers={"Cache-Control": "max-age=86400"})
-
     async def _csv(self, request: web.Request) -> web.Response:
         if not self._authorised(request):
             return self._refuse()
@@ -180,7 +183,11 @@ class DeskServer:
     async def _websocket(self, request: web.Request) -> web.StreamResponse:
         if not self._authorised(request):
             return self._refuse()
-        ws = web.WebSocketResponse(heartbeat=1.0)   # a page gone silently is noticed in ~1 s
+        # A page that dies closes its connection at once (the kernel does); one that hangs is
+        # dropped after a missed pong. Not sooner: a page busy drawing answers a ping late, and
+        # the 1 s heartbeat tried first (pong within 0.5 s) cut live pages -- their clicks were
+        # lost while they reconnected. The jog's dead-man does not wait for this (dead_man.py).
+        ws = web.WebSocketResponse(heartbeat=HEARTBEAT_S)
         await ws.prepare(request)
         page_id = f"page{next(self._ids)}"
         page = self.pages[page_id] = Page(ws)
@@ -201,6 +208,9 @@ class DeskServer:
                     continue
                 if req.op == "stats":
                     page.fps = req["fps"]
+                    continue
+                if req.op == "frame_ack":
+                    page.sending = False
                     continue
                 self.hub.request(page_id, req)
         finally:
@@ -241,7 +251,8 @@ class DeskServer:
 
     async def _frames(self) -> None:
         """Plot frames at the frame rate to every page, one window computed once for all pages
-        that show it; a page still receiving its last frame skips this one (no queue grows)."""
+        that show it; a page that has not acknowledged its last frame skips this one (no queue
+        grows: a slow page gets fewer frames, never old ones)."""
         next_at = time.monotonic()
         while True:
             next_at += self.frame_period
@@ -266,10 +277,12 @@ class DeskServer:
                 asyncio.get_running_loop().create_task(self._send_frame(page, texts[page.window_s]))
 
     async def _send_frame(self, page: Page, text: str) -> None:
+        # `sending` stays set until the page acknowledges the frame (frame_ack): one frame in
+        # flight per page. Without it a page that drew slower than the frames came let them
+        # pile up in the socket (MBs on loopback) and every state and reply waited behind them
+        # -- seconds, seen with two headless pages.
         try:
             await page.ws.send_str(text)
             page.frames += 1
         except ConnectionError:
-            pass
-        finally:
             page.sending = False

@@ -5,10 +5,15 @@
 const M_TO_MM = 1e3, M_TO_UM = 1e6, PA_TO_BAR = 1e-5, BAND_UM = 100;   // ±0.1 mm requirement
 const $ = (id) => document.getElementById(id);
 let ws = null, hello = null, safety = {}, paused = false, jogTimer = null, jogPage = false;
-let pending = null, drawing = false, drawn = 0, drawnAt = performance.now(), lastFrame = null;
-let limitBar = null;
+let pending = null, drawn = 0, drawnAt = performance.now(), lastFrame = null;
+let limitBar = null, drawMs = 0;
 
-function send(obj) { if (ws && ws.readyState === 1) ws.send(JSON.stringify(obj)); }
+function send(obj) {
+  if (ws && ws.readyState === 1) { ws.send(JSON.stringify(obj)); return true; }
+  if (!["stats", "jog_release", "frame_ack"].includes(obj.op))   // a request must not vanish unseen
+    reply(REPLY_EL[obj.op] || "safety-reply", false, `${obj.op}: not sent, the desk is not connected`);
+  return false;
+}
 function reply(el, ok, text) { const e = $(el); e.textContent = text; e.classList.toggle("refused", !ok); }
 const REPLY_EL = { all_stop: "safety-reply", reset: "safety-reply", return_to_start: "safety-reply",
   mode: "safety-reply", manual: "manual-reply", jog: "manual-reply", trajectory: "exp-reply",
@@ -27,7 +32,10 @@ function connect() {
 }
 
 function handle(m) {
-  if (m.type === "frame") { pending = m; if (!drawing) requestAnimationFrame(draw); }
+  // drawn at the browser's next animation frame, the newest frame only: a browser that cannot
+  // paint every frame (software rendering, a busy CPU) paints fewer instead of falling behind
+  // (drawing each as it came saturated a headless page's main thread: clicks waited seconds)
+  if (m.type === "frame") { const idle = pending === null; pending = m; if (idle) requestAnimationFrame(draw); }
   else if (m.type === "state") showState(m);
   else if (m.type === "hello") setUp(m);
   else if (m.type === "reply") {
@@ -160,39 +168,56 @@ function showParams(m) {
   }
 }
 
-// ------------------------------------------------------------------ plots
-const AXES = [["x / x_d [mm]", 0.80, 1.0], ["e [µm]", 0.60, 0.78], ["u [V]", 0.40, 0.58],
-              ["p [bar]", 0.20, 0.38], ["α [mm]", 0.0, 0.18]];
-function layout() {
-  const l = { margin: { l: 60, r: 10, t: 10, b: 30 }, showlegend: true, uirevision: "keep",
-              legend: { orientation: "h", y: 1.04 }, xaxis: { title: "t [s]", anchor: "y5" } };
-  AXES.forEach(([title, lo, hi], i) => {
-    l[`yaxis${i ? i + 1 : ""}`] = { title, domain: [lo, hi] };
+// ------------------------------------------------------------------ plots (uPlot, canvas)
+// One time axis for all traces (the desk reduces every trace onto the same buckets); five charts
+// with a shared cursor. Drag selects a time span (zoom), a double click goes back to following.
+const CHARTS = [
+  { label: "x, x_d [mm]", series: [["x", M_TO_MM, "#1565c0"], ["x_d", M_TO_MM, "#ef6c00"]], flat: 0.05 },
+  { label: "e [µm]", series: [["e", M_TO_UM, "#2e7d32"]], band: BAND_UM, flat: 120 },
+  { label: "u [V]", series: [["u", 1, "#6a1b9a"]], flat: 0.5 },
+  { label: "p [bar]", series: [["p_a", PA_TO_BAR, "#c62828"], ["p_b", PA_TO_BAR, "#00838f"], ["p_l", PA_TO_BAR, "#5d4037"]], flat: 5 },
+  { label: "α [mm]", series: [["alpha", M_TO_MM, "#455a64"]], flat: 0.05 },
+];
+const NAMES = { x: "x", x_d: "x_d", e: "e", u: "u", p_a: "p_A", p_b: "p_B", p_l: "p_L", alpha: "α" };
+let charts = [], zoomed = false;
+function makeCharts() {
+  const el = $("plot"); el.innerHTML = "";
+  const width = el.clientWidth - 10, height = Math.max(120, Math.floor((el.clientHeight - 20) / CHARTS.length) - 40);
+  charts = CHARTS.map((c) => {
+    const series = [{ label: "t [s]" }, ...c.series.map(([k, , color]) => ({ label: NAMES[k], stroke: color, width: 1 }))];
+    if (c.band) for (const sgn of [1, -1])
+      series.push({ label: sgn > 0 ? "+0.1 mm" : "-0.1 mm", stroke: "#e53935", dash: [6, 4], width: 1 });
+    // a flat trace gets +-`flat` around it (uPlot's own pads by its magnitude: 250 mm -> 0..500)
+    const yRange = (u, lo, hi) => (lo === null ? [-c.flat, c.flat]
+      : hi - lo < c.flat / 10 ? [lo - c.flat, hi + c.flat] : uPlot.rangeNum(lo, hi, 0.1, true));
+    const u = new uPlot({ width, height, series, scales: { x: { time: false }, y: { range: yRange } },
+      axes: [{}, { label: c.label, size: 60 }], cursor: { sync: { key: "desk" } },
+      hooks: { setSelect: [(u) => { if (u.select.width > 0) zoomed = true; }] } },
+      [[], ...series.slice(1).map(() => [])], el);
+    u.over.addEventListener("dblclick", () => { zoomed = false; });
+    return u;
   });
-  l.shapes = [BAND_UM, -BAND_UM].map((v) => ({ type: "line", xref: "paper", x0: 0, x1: 1, yref: "y2",
-                                               y0: v, y1: v, line: { color: "#e53935", dash: "dash", width: 1 } }));
-  return l;
 }
-function traces(f) {
-  const tr = f.traces, sc = (k, s) => [tr[k][0], tr[k][1].map((v) => v * s)];
-  const line = (k, s, name, axis) => { const [x, y] = sc(k, s); return { x, y, name, yaxis: axis, type: "scatter", mode: "lines", line: { width: 1 } }; };
-  return [line("x", M_TO_MM, "x", "y"), line("x_d", M_TO_MM, "x_d", "y"), line("e", M_TO_UM, "e", "y2"),
-          line("u", 1, "u", "y3"), line("p_a", PA_TO_BAR, "p_A", "y4"), line("p_b", PA_TO_BAR, "p_B", "y4"),
-          line("p_l", PA_TO_BAR, "p_L", "y4"), line("alpha", M_TO_MM, "α", "y5")];
+function chartData(f, c) {
+  const cols = [f.t, ...c.series.map(([k, scale]) => f.traces[k].map((v) => (v === null ? null : v * scale)))];
+  if (c.band) for (const sgn of [1, -1]) cols.push(f.t.map(() => sgn * c.band));
+  return cols;
 }
-Plotly.newPlot("plot", [], layout(), { responsive: true, displaylogo: false });
+makeCharts();
+window.addEventListener("resize", () => { makeCharts(); if (lastFrame) drawCharts(lastFrame); });
 
+function drawCharts(f) { charts.forEach((u, i) => u.setData(chartData(f, CHARTS[i]), !zoomed)); }
 function draw() {
   const f = pending; pending = null;
   if (!f) return;
   lastFrame = f;
   showValues(f);
+  send({ op: "frame_ack" });     // the desk sends the next frame only now (one in flight)
   if (paused) return;
-  drawing = true;
-  Plotly.react("plot", traces(f), layout()).then(() => {
-    drawing = false; drawn += 1;
-    if (pending) requestAnimationFrame(draw);
-  });
+  const t0 = performance.now();
+  drawCharts(f);
+  drawMs += performance.now() - t0;
+  drawn += 1;
 }
 function showValues(f) {
   $("rig-time").textContent = f.t_end.toFixed(2);
@@ -210,16 +235,27 @@ function showValues(f) {
   $("end-right").classList.toggle("on", v.end_right > 0.5);
   $("max-e").textContent = f.run.samples ? (f.run.max_abs_e * M_TO_UM).toFixed(1) : "–";
 }
+function savePng() {
+  const gap = 6, w = charts[0].ctx.canvas.width;
+  const out = document.createElement("canvas");
+  out.width = w; out.height = charts.reduce((h, u) => h + u.ctx.canvas.height + gap, 0);
+  const g = out.getContext("2d"); g.fillStyle = "#fff"; g.fillRect(0, 0, out.width, out.height);
+  let y = 0;
+  for (const u of charts) { g.drawImage(u.ctx.canvas, 0, y); y += u.ctx.canvas.height + gap; }
+  const a = document.createElement("a"); a.download = "hyd_desk_window.png"; a.href = out.toDataURL("image/png"); a.click();
+}
 setInterval(() => {
   const now = performance.now(), fps = drawn * 1000 / (now - drawnAt);
-  drawn = 0; drawnAt = now;
   $("fps").textContent = fps.toFixed(1);
+  $("fps").title = `${drawn ? (drawMs / drawn).toFixed(1) : "–"} ms per frame drawn`;
+  window.deskStats = { fps, drawMs: drawn ? drawMs / drawn : null };
+  drawn = 0; drawMs = 0; drawnAt = now;
   send({ op: "stats", fps });
 }, 2000);
 
 $("window").onchange = () => send({ op: "window", s: Number($("window").value) });
 $("pause").onclick = () => { paused = !paused; $("pause").textContent = paused ? "Resume" : "Pause"; };
-$("save-png").onclick = () => Plotly.downloadImage("plot", { format: "png", filename: "hyd_desk_window" });
+$("save-png").onclick = savePng;
 $("save-csv").onclick = () => { location.href = `window.csv?window=${$("window").value}`; };
 
 connect();

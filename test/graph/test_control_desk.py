@@ -1,0 +1,321 @@
+"""The operator's control desk in a real browser (issue 14): headless Chromium driven by selenium
+against the desk node and the simulated graph in real time, over real DDS.
+
+What an operator does at the desk, and what the rig does in answer: the plots follow the graph
+(the page's values are the topic's), a click on all-stop latches the selector within 100 ms of
+the click, the mode buttons switch the selector, a held jog moves the simulated piston in its
+direction, a give-back that is not bumpless is refused with the selector's reason, a browser
+killed or frozen while a jog is held brings the manual command to 0 V within 0.2 s, a refused
+gain shows the controller's reason and an accepted one reaches it, two pages see one state and a
+reloaded page nothing stale. The figures are printed (pytest -s)."""
+import os
+import signal
+import threading
+import time
+
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from selenium.webdriver.common.action_chains import ActionChains
+from diagnostic_msgs.msg import DiagnosticStatus
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from support import browser
+from support.isolation import node_echo
+from support.rig_testing import every_message
+
+from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE, REQUIREMENT
+from hyd_backstepping.experiments.session import RigSession
+from hyd_backstepping.graph.spec import graph_nodes
+from hyd_backstepping.graph.start import start_node
+from hyd_io_bridge.desk.desk_node import NODE_NAME as DESK_NODE
+from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util.launcher import ProcessGroup
+
+LATCH_LIMIT_S = 0.1        # issue 14: click -> latched state message
+DEAD_MAN_LIMIT_S = 0.2     # issue 14: browser gone -> manual command 0 V
+JOG_V = 3.0
+
+
+class Watcher:
+    """A node of the test's own, spun in a thread of its own, so that every message is stamped
+    when it arrives (the main thread blocks in selenium's calls)."""
+
+    def __init__(self):
+        self.node = Node("desk_test_watcher")
+        self.lock = threading.Lock()
+        self.safety: list[tuple[float, dict]] = []      # (time.time(), values)
+        self.manual: list[tuple[float, float]] = []     # (time.monotonic(), u [V])
+        self.x: list[tuple[int, float]] = []            # (stamp ns, x [m]) from the batches
+        self.node.create_subscription(DiagnosticStatus, contract.SAFETY_STATE.name,
+                                      self._on_safety, every_message(contract.SAFETY_STATE))
+        self.node.create_subscription(JointState, contract.MANUAL_COMMAND.name, self._on_manual,
+                                      every_message(contract.MANUAL_COMMAND))
+        self.node.create_subscription(JointTrajectory, contract.SAMPLE_BATCH.name,
+                                      self._on_batch, contract.SAMPLE_BATCH.qos, raw=True)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def _on_safety(self, msg):
+        with self.lock:
+            self.safety.append((time.time(), diagnostics.values_of(msg)))
+
+    def _on_manual(self, msg):
+        _, u = messages.pump_voltage_from_msg(msg)
+        with self.lock:
+            self.manual.append((time.monotonic(), u))
+
+    def _on_batch(self, data):
+        rows = [(s.stamp_ns, s.x) for s in messages.samples_from_batch(data)]
+        with self.lock:
+            self.x = (self.x + rows)[-5000:]
+
+    def state(self) -> dict:
+        with self.lock:
+            return dict(self.safety[-1][1]) if self.safety else {}
+
+    def newest_x(self) -> float:
+        with self.lock:
+            return self.x[-1][1]
+
+    def wait(self, cond, timeout: float, what: str):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if cond():
+                return
+            time.sleep(0.01)
+        raise AssertionError(f"no {what} within {timeout} s (selector state {self.state()})")
+
+    def close(self):
+        self._stop.set()
+        self.thread.join(2.0)
+        self.node.destroy_node()
+
+
+@pytest.fixture(scope="module")
+def desk(ros):
+    problem = browser.missing()
+    assert not problem, problem
+    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
+    specs = graph_nodes(lockstep=False, desk_params={"desk.port": 0})
+    procs = {s.executable: start_node(group, s) for s in specs}
+    session = RigSession("desk_session")
+    watcher = page = None
+    try:
+        url = browser.desk_url(procs["control_desk"].output)
+        assert url, "the desk logged no URL:\n" + procs["control_desk"].output()[-2000:]
+        session.wait_for_graph()
+        session.prepare_rig(LOAD_PRESSURE)     # 50 bar load, mode 1
+        watcher = Watcher()
+        page = browser.Browser(url)
+        page.wait_for(lambda: page.text("safety-state").startswith("mode"), 20, "the selector's state")
+        yield group, session, watcher, page, url, procs["control_desk"]
+    finally:
+        if page is not None:
+            page.close()
+        if watcher is not None:
+            watcher.close()
+        session.close()
+        group.stop_all()
+
+
+def number(text: str) -> float:
+    return float(text.strip())
+
+
+def test_page_loads_and_its_values_are_the_topic_s(desk):
+    group, session, watcher, page, url, desk_proc = desk
+    page.wait_for(lambda: page.text("val-x") not in ("–", ""), 10, "x")
+    t1 = number(page.text("rig-time"))
+    time.sleep(4.0)                               # plots run; the page reports its frame rate
+    t2 = number(page.text("rig-time"))
+    assert t2 > t1 + 1.0, f"the page's rig time went {t1} -> {t2} s in 4 s"
+    # the page's x is one the topic carried in the last half second (the resting piston's
+    # reading steps between encoder counts, so the newest one may be a step away)
+    x_page = number(page.text("val-x"))
+    with watcher.lock:
+        recent = {round(x * 1e3, 3) for _, x in watcher.x[-500:]}
+    x_topic = watcher.newest_x() * 1e3
+    assert x_page in recent, f"page {x_page} mm, topic {sorted(recent)} mm"
+    series = page.js("return charts.map(u => u.data.length)")
+    points = page.js("return charts[0].data[0].length")
+    assert series == [3, 4, 2, 4, 2] and points == 800, (series, points)
+    # the charts themselves follow: their newest bucket moves on with the rig's time
+    end1 = page.js("return charts[0].data[0][799]")
+    time.sleep(1.0)
+    end2 = page.js("return charts[0].data[0][799]")
+    assert end2 > end1 + 0.5, f"the charts' time axis went {end1} -> {end2} s in 1 s"
+    stats = page.js("return window.deskStats") or {}
+    print(f"\n  desk page: x {x_page:.3f} mm (topic {x_topic:.4f} mm), plots "
+          f"{stats.get('fps', 0):.1f} frames/s drawn, {stats.get('drawMs') or 0:.1f} ms each")
+    csv = page.js("return fetch('window.csv?window=5').then(r => r.text())")
+    lines = csv.strip().split("\n")
+    assert lines[0].startswith("stamp_ns,t_s,x_m") and len(lines) > 4000, lines[:2]
+
+
+def test_mode_buttons_and_two_pages_see_one_state_and_a_reload_nothing_stale(desk):
+    group, session, watcher, page, url, desk_proc = desk
+    other = browser.Browser(url)
+    try:
+        other.wait_for(lambda: other.text("safety-state") == "mode 1", 20, "mode 1 on the second page")
+        page.el("mode-2").click()
+        watcher.wait(lambda: watcher.state().get("mode") == "2", 2.0, "mode 2 on the selector")
+        for name, p in (("first", page), ("second", other)):
+            p.wait_for(lambda: p.text("safety-state") == "mode 2", 5,
+                       f"mode 2 on the {name} page (its connection: {p.text('conn')})")
+        other.driver.refresh()
+        other.wait_for(lambda: other.text("safety-state") == "mode 2", 20, "mode 2 after a reload")
+        assert other.text("safety-reply") == "" and other.text("manual-reply") == ""
+        other.el("mode-1").click()
+        other.wait_for(lambda: other.text("safety-reply"), 5, "the mode request's reply")
+        assert "mode: " in other.text("safety-reply"), other.text("safety-reply")
+        watcher.wait(lambda: watcher.state().get("mode") == "1", 2.0, "mode 1 on the selector")
+        page.wait_for(lambda: page.text("safety-state") == "mode 1", 5, "mode 1 on the first page")
+    finally:
+        other.close()
+
+
+def test_a_trajectory_started_at_the_desk_runs_and_shows_its_max_error(desk):
+    group, session, watcher, page, url, desk_proc = desk
+    page.js("const s = document.getElementById('trajectory'); s.value = 'step-5mm';"
+            "s.dispatchEvent(new Event('change'));")
+    page.wait_for(lambda: "trajectory: set" in page.text("exp-reply"), 5, "the trajectory set")
+    page.el("traj-start").click()
+    page.wait_for(lambda: ":running:" in page.text("traj-status"), 10, "the run")
+    page.wait_for(lambda: ":done:" in page.text("traj-status"), 30, "the end of the run")
+    time.sleep(0.3)
+    max_e_um = number(page.text("max-e"))
+    print(f"\n  step-5mm from the desk: max |e| {max_e_um:.1f} um (requirement "
+          f"{REQUIREMENT * 1e6:.0f} um)")
+    assert 0.0 < max_e_um < REQUIREMENT * 1e6
+
+
+def test_a_refused_gain_shows_its_reason_and_an_accepted_one_reaches_the_controller(desk):
+    group, session, watcher, page, url, desk_proc = desk
+    page.wait_for(lambda: page.js("return !!document.getElementById('param-gains.k1')"), 10,
+                  "the controller's parameters")
+    k1 = page.el("param-gains.k1")
+    k1.clear()
+    k1.send_keys("-5")
+    page.el("set-gains.k1").click()
+    page.wait_for(lambda: "refused" in page.el("tune-reply").get_attribute("class"), 5, "a refusal")
+    reason = page.text("tune-reply")
+    assert "gains.k1" in reason and "-5" in reason, reason
+    page.wait_for(lambda: page.el("param-gains.k1").get_attribute("value") == "40", 5,
+                  "the table read back")
+    k1 = page.el("param-gains.k1")
+    k1.clear()
+    k1.send_keys("42")
+    page.el("set-gains.k1").click()
+    page.wait_for(lambda: page.text("tune-reply") == "gains.k1: set", 5, "the set")
+    got = session.parameters_of(contract.BACKSTEPPING_NODE).get_parameters(["gains.k1"])
+    session.spin_until(got.done, 10.0, "the controller's gains.k1")
+    assert got.result().values[0].double_value == 42.0
+    print(f"\n  tuning: k1 = -5 refused ({reason!r}); k1 = 42 set and read back from the controller")
+
+
+def test_a_click_on_all_stop_latches_the_selector_within_100_ms(desk):
+    group, session, watcher, page, url, desk_proc = desk
+    latencies = []
+    for how in ("click", "key"):
+        session.ensure_running(reset=[contract_stop_request()])
+        page.wait_for(lambda: page.text("safety-state") == "mode 1", 5, "mode 1")
+        n = len(watcher.safety)
+        # the page's clock at the click and the watcher's at the state message: one machine
+        page.js("window.__t_click = null; document.getElementById('all-stop')"
+                ".addEventListener('click', () => { window.__t_click = "
+                "performance.timeOrigin + performance.now(); }, { once: true });"
+                "document.addEventListener('keydown', () => { window.__t_click = "
+                "performance.timeOrigin + performance.now(); }, { once: true, capture: true });")
+        if how == "click":
+            page.el("all-stop").click()
+        else:
+            ActionChains(page.driver).send_keys(" ").perform()
+        watcher.wait(lambda: any(v.get("stopped") == "True" for _, v in watcher.safety[n:]), 2.0,
+                     "the latched state")
+        t_state = next(t for t, v in watcher.safety[n:] if v.get("stopped") == "True")
+        t_click = page.js("return window.__t_click") / 1000.0
+        latencies.append(t_state - t_click)
+        page.wait_for(lambda: page.text("safety-state") == "ALL-STOP LATCHED", 5, "the latch")
+        assert "desk" in page.text("cause") or "REQUEST" in page.text("cause"), page.text("cause")
+    print(f"\n  all-stop: click -> latched state {latencies[0] * 1e3:.1f} ms, "
+          f"Space key -> latched state {latencies[1] * 1e3:.1f} ms")
+    assert max(latencies) <= LATCH_LIMIT_S, latencies
+    page.el("reset").click()
+    page.wait_for(lambda: "reset" in page.text("safety-reply"), 5, "the reset's reply")
+    watcher.wait(lambda: watcher.state().get("stopped") == "False", 2.0, "the reset")
+
+
+def contract_stop_request():
+    from hyd_msgs_util.stop_causes import StopCause
+    return StopCause.REQUEST
+
+
+def _x_after_jog(page, watcher, button: str, seconds: float) -> tuple[float, float]:
+    x0 = watcher.newest_x()
+    ActionChains(page.driver).click_and_hold(page.el(button)).perform()
+    time.sleep(seconds)
+    ActionChains(page.driver).release().perform()
+    time.sleep(0.3)
+    return x0, watcher.newest_x()
+
+
+def test_manual_jog_moves_the_piston_and_a_give_back_that_is_not_bumpless_is_refused(desk):
+    group, session, watcher, page, url, desk_proc = desk
+    session.ensure_running(reset=[contract_stop_request()])
+    page.el("take-manual").click()
+    watcher.wait(lambda: watcher.state().get("manual") == "True", 2.0, "manual on")
+    page.js(f"const s = document.getElementById('jog-volts'); s.value = {JOG_V};"
+            "s.dispatchEvent(new Event('input'));")
+    page.wait_for(lambda: not page.el("jog-plus").get_attribute("disabled"), 5, "jog enabled")
+    x0, x1 = _x_after_jog(page, watcher, "jog-plus", 1.0)
+    x2, x3 = _x_after_jog(page, watcher, "jog-minus", 1.0)
+    print(f"\n  jog +{JOG_V:g} V for 1 s: {x0 * 1e3:.2f} -> {x1 * 1e3:.2f} mm; "
+          f"-{JOG_V:g} V: {x2 * 1e3:.2f} -> {x3 * 1e3:.2f} mm")
+    assert x1 - x0 > 1e-3 and x2 - x3 > 1e-3
+    # held at +3 V (the page's own repeats, no pointer on the button), give back: refused
+    page.js("startJog(1, document.getElementById('jog-plus'))")
+    watcher.wait(lambda: watcher.manual and watcher.manual[-1][1] == JOG_V, 2.0, "the held jog")
+    page.el("give-back").click()
+    page.wait_for(lambda: "not bumpless" in page.text("manual-reply"), 5, "the refusal")
+    assert "refused" in page.el("manual-reply").get_attribute("class")
+    page.js("stopJog()")
+    watcher.wait(lambda: watcher.manual[-1][1] == 0.0, 1.0, "0 V after the release")
+    assert watcher.state().get("manual") == "True"
+    print(f"  give back at +{JOG_V:g} V: {page.text('manual-reply')}")
+
+
+@pytest.mark.parametrize("how,sig", [("killed", signal.SIGKILL), ("frozen", signal.SIGSTOP)])
+def test_a_browser_gone_while_jogging_brings_the_manual_command_to_0_v(desk, how, sig):
+    group, session, watcher, page, url, desk_proc = desk
+    if watcher.state().get("manual") != "True":
+        session.ensure_running(reset=[contract_stop_request()])
+        page.el("take-manual").click()
+        watcher.wait(lambda: watcher.state().get("manual") == "True", 2.0, "manual on")
+    other = browser.Browser(url)
+    try:
+        other.wait_for(lambda: not other.el("jog-plus").get_attribute("disabled"), 20,
+                       "jog enabled on the second page")
+        other.js("startJog(1, document.getElementById('jog-plus'))")
+        watcher.wait(lambda: watcher.manual and watcher.manual[-1][1] > 0.0, 2.0, "the held jog")
+        time.sleep(0.3)
+        n = len(watcher.manual)
+        t_gone = time.monotonic()
+        other.signal_browser(sig)
+        watcher.wait(lambda: any(u == 0.0 for _, u in watcher.manual[n:]), 2.0, "0 V")
+        t_zero = next(t for t, u in watcher.manual[n:] if u == 0.0)
+        dt = t_zero - t_gone
+        print(f"\n  browser {how} while jogging: manual command 0 V {dt * 1e3:.0f} ms after")
+        assert dt <= DEAD_MAN_LIMIT_S
+        time.sleep(0.3)
+        assert all(u == 0.0 for _, u in watcher.manual[-4:]), watcher.manual[-6:]
+    finally:
+        other.close()
