@@ -21,6 +21,7 @@
   <!-- the control desk: its web server; its plotting library uPlot comes from npm at build time
        (package.json here: `npm ci`, then setup.py copies it into the package) -->
   <exec_depend>python3-aiohttp</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <build_depend>npm</build_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -19,6 +19,8 @@ CASES = {
                                    "p99 ratio from stamp"]),
     "relay_vs_linear.py": (["--plot", "{tmp}/relay.png"], ["sweep: 1 positions", "plot:"]),
     "soak.py": (["--out", "{tmp}/soak"], ["0 dropped", "soak: ok"]),
+    "bench_desk.py": ([], ["click -> latched state", "manual 0 V: killed", "desk CPU share",
+                           "tracking with the desk open"]),
 }
 
 

@@ -47,7 +47,10 @@ class Browser:
         for f in FLAGS:
             opts.add_argument(f)
         opts.add_argument(f"--user-data-dir={self.profile}")
-        self.driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+        # the driver in a session of its own: every browser process stays in it, also one its
+        # zygote forked and the OS re-parented (not a descendant by ppid any more)
+        self.driver = webdriver.Chrome(
+            service=Service(CHROMEDRIVER, popen_kw={"start_new_session": True}), options=opts)
         self.driver.set_script_timeout(10)
         self.driver.get(url)
 
@@ -74,8 +77,10 @@ class Browser:
         raise AssertionError(f"the page did not show {label} within {timeout} s (last: {last!r})")
 
     def processes(self) -> list[int]:
-        """Process ids of the browser itself (chromium and its children), not the driver."""
-        return _descendants(self.driver.service.process.pid)
+        """Process ids of the browser itself (every chromium process of the driver's session),
+        not the driver."""
+        sid = self.driver.service.process.pid
+        return [pid for pid, s in _sessions().items() if s == sid and pid != sid]
 
     def signal_browser(self, sig: int) -> None:
         for pid in self.processes():
@@ -101,9 +106,8 @@ class Browser:
         shutil.rmtree(self.profile, ignore_errors=True)
 
 
-def _parents() -> dict[int, int]:
-    """pid -> parent pid of every process (from /proc/<pid>/stat: a child forked by any thread
-    of its parent, which /proc/<pid>/task/<pid>/children would miss)."""
+def _sessions() -> dict[int, int]:
+    """pid -> session id of every process (/proc/<pid>/stat)."""
     out = {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -112,22 +116,9 @@ def _parents() -> dict[int, int]:
             stat = (entry / "stat").read_text()
         except OSError:
             continue
-        # the command name is in parentheses and may hold spaces: the fields after its ')'
-        out[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
-    return out
-
-
-def _children(pid: int) -> list[int]:
-    return [p for p, parent in _parents().items() if parent == pid]
-
-
-def _descendants(pid: int) -> list[int]:
-    parents = _parents()
-    out, frontier = [], [pid]
-    while frontier:
-        kids = [p for p, parent in parents.items() if parent in frontier]
-        out.extend(kids)
-        frontier = kids
+        # the command name is in parentheses and may hold spaces: the fields after its ')' are
+        # state, ppid, pgrp, session, ...
+        out[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[3])
     return out
 
 

@@ -114,6 +114,11 @@ def test_dead_man_zero_once_the_holds_stop():
     assert dm.command(10.2) == 3.0           # 0.1 s after the hold: still held
     assert dm.command(10.2201) == 0.0        # 0.12 s without a hold: 0 V
     assert dm.holder is None
+    assert "tripped" in dm.hold("page1", 3.0, now=10.23)     # a late hold does not restart it
+    assert dm.command(10.23) == 0.0
+    dm.release("page1", 10.24)                                # let go: it may press again
+    assert dm.hold("page1", 3.0, now=10.25) == "" and dm.command(10.25) == 3.0
+    dm.release("page1", 10.26)
     assert dm.hold("page2", -3.0, now=10.3) == ""
     dm.release("page1", 10.31)               # another page's release changes nothing
     assert dm.command(10.31) == -3.0

@@ -22,14 +22,15 @@ ROS_PACKAGES = {"rclpy", "builtin_interfaces", "std_msgs", "sensor_msgs", "traje
                 "diagnostic_msgs", "rosgraph_msgs", "rcl_interfaces", "launch", "launch_ros"}
 ROSDEP_KEY = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
               "matplotlib": "python3-matplotlib", "pymodbus": "python3-pymodbus",
-              "rosbags": "python3-rosbags"}
+              "rosbags": "python3-rosbags", "aiohttp": "python3-aiohttp"}
 # The modules that talk ROS (nodes, executors, launch, the session on the graph, the contract's QoS
 # and message conversions). Every other module is core: no rclpy, no message types.
 ROS_SIDE = {
     "hyd_msgs_util": {"actuator_topics", "contract", "diagnostics", "messages", "node_main",
                       "recorder_node", "ros_params", "series_publisher"},
     "hyd_plant_sim": {"scripted_input_node", "simulator_node", "simulator_shell"},
-    "hyd_io_bridge": {"bridge_node", "selector_node", "virtual_rig"},
+    "hyd_io_bridge": {"bridge_node", "selector_node", "virtual_rig", "desk.desk_node",
+                      "desk.plot_feed", "desk.tuning_client"},
     "hyd_backstepping": {"nodes.*", "jobs.*", "graph.composed", "experiments.session",
                          "experiments.graph_client", "experiments.identification_run"},
 }

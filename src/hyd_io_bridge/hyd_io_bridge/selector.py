@@ -441,8 +441,7 @@ class Selector:
                     return self.all_stop(f"{NO_SAMPLE} {gone:.1f} s of wall time, so no "
                                          f"controller command either: wall-clock {WATCHDOG}",
                                          StopCause.NO_SAMPLE)
-                # what an operator (or a failed test) needs to tell a dead controller from
-                # answers that came but did not count: the stamps, and the fenced answers
+                # the stamps and the fenced answers tell a dead controller from uncounted answers
                 ctrl = "none" if last.ctrl_stamp is None else f"{last.ctrl_stamp * 1e-6:.0f} ms"
                 return self.all_stop(
                     f"controller command stale (none for {wall - ref_w:.1f} s of wall time; "

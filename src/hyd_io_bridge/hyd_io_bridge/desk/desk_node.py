@@ -14,12 +14,14 @@ actuators. Its own dead-man (dead_man.py) makes the manual command 0 V within
 
 Security: binds `desk.host` (127.0.0.1 by default); any other address only with `desk.token`
 (access.py), which every page must present. All desk.* parameters are read-only at run time.
+
+Long because it is the one place where a page's request becomes a ROS request (selector, reference,
+identification, manual command and its dead-man): the plots' feed (plot_feed.py), the tuning panel
+(tuning_client.py), the server (web_server.py) and every decision without ROS are apart already.
 """
 from __future__ import annotations
 
-import math
 import queue
-import threading
 import time
 from typing import Any, Optional
 
@@ -27,11 +29,9 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
-from trajectory_msgs.msg import JointTrajectory
 import yaml
 
 from hyd_msgs_util import contract, messages
@@ -45,9 +45,10 @@ from hyd_msgs_util.valve_modes import default_mode_table
 
 from . import access
 from .dead_man import JOG_REPEAT_S, DeadMan
-from .param_table import parameter_rows, value_for_set
-from .plot_window import PlotWindow, window_csv
+from .plot_feed import PlotFeed
+from .plot_window import window_csv
 from .requests import Request
+from .tuning_client import TuningClient
 from .web_server import DeskServer, missing_assets
 
 NODE_NAME = "control_desk"
@@ -88,8 +89,7 @@ class ControlDeskNode(Node):
         if problem:
             raise StartupError(problem)
         self.log = self.get_logger()
-        self.window = PlotWindow()
-        self.window_lock = threading.Lock()
+        self.feed = PlotFeed(self)
         self.dead_man = DeadMan(hold_timeout_s=v["desk.hold_timeout_s"])
         self.table = default_mode_table()
         self.safety: dict[str, Any] = {"heard": False}
@@ -103,14 +103,19 @@ class ControlDeskNode(Node):
         self._requests: "queue.SimpleQueue[tuple[str, Request]]" = queue.SimpleQueue()
         self._closed_pages: "queue.SimpleQueue[str]" = queue.SimpleQueue()
 
-        # ---- the loop's data, in batches (50 Hz)
-        self.create_subscription(JointTrajectory, contract.SAMPLE_BATCH.name, self._on_samples,
-                                 contract.SAMPLE_BATCH.qos, raw=True)
-        self.create_subscription(JointTrajectory, contract.REFERENCE.name, self._on_reference,
-                                 contract.REFERENCE.qos, raw=True)
-        self.create_subscription(JointTrajectory, contract.PUMP_VOLTAGE_BATCH.name,
-                                 self._on_commands, contract.PUMP_VOLTAGE_BATCH.qos, raw=True)
-        # ---- states
+        self._subscribe_states()
+        self._create_clients()
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # pages' requests are taken up every REQUEST_POLL_S (the EventsExecutor has no guard
+        # conditions to wake it from another thread): at most that much added to a click's
+        # all-stop, for ~1 % of a core
+        self.create_timer(REQUEST_POLL_S, self._drain_requests, clock=steady)
+        self.create_timer(min(0.02, v["desk.hold_timeout_s"] / 4), self._dead_man_tick, clock=steady)
+        self._manual_period = v["desk.manual_period_s"]
+        self.create_timer(1.0, self._slow_tick, clock=steady)
+        self._serve(v)
+
+    def _subscribe_states(self) -> None:
         self.create_subscription(DiagnosticStatus, contract.SAFETY_STATE.name, self._on_safety,
                                  contract.SAFETY_STATE.qos)
         self.create_subscription(String, contract.REFERENCE_STATUS.name, self._on_ref_status,
@@ -121,7 +126,10 @@ class ControlDeskNode(Node):
                                  contract.IDENTIFICATION_RESULT.qos)
         self.pub_manual = self.create_publisher(JointState, contract.MANUAL_COMMAND.name,
                                                 contract.MANUAL_COMMAND.qos)
-        # ---- requests to the nodes that own things
+
+    def _create_clients(self) -> None:
+        """Requests to the nodes that own things: the selector, reference, identification, and
+        the parameter services."""
         self.triggers = {
             "all_stop": self.create_client(Trigger, contract.SELECTOR_ALL_STOP_SERVICE),
             "reset": self.create_client(Trigger, contract.SELECTOR_RESET_SERVICE),
@@ -134,18 +142,12 @@ class ControlDeskNode(Node):
         self.mode_clients = {m.number: self.create_client(
             Trigger, contract.SELECTOR_MODE_SERVICE.format(n=m.number)) for m in self.table}
         self.manual_client = self.create_client(SetBool, contract.SELECTOR_MANUAL_SERVICE)
-        self.param_clients = {n: AsyncParameterClient(self, n)
-                              for n in (*TUNABLE_NODES, contract.REFERENCE_NODE,
-                                        contract.SELECTOR_NODE)}
-        # pages' requests are taken up every REQUEST_POLL_S (the EventsExecutor has no guard
-        # conditions to wake it from another thread): at most that much added to a click's
-        # all-stop, for ~1 % of a core
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(REQUEST_POLL_S, self._drain_requests, clock=steady)
-        self.create_timer(min(0.02, v["desk.hold_timeout_s"] / 4), self._dead_man_tick, clock=steady)
-        self._manual_period = v["desk.manual_period_s"]
-        self.create_timer(1.0, self._slow_tick, clock=steady)
+        self.tuning = TuningClient(self, (*TUNABLE_NODES, contract.REFERENCE_NODE,
+                                          contract.SELECTOR_NODE), TUNABLE_NODES,
+                                   self._reply, lambda page, msg: self.server.send(page, msg))
 
+    def _serve(self, v: dict) -> None:
+        """Start the web server, then lower the niceness of all threads (its own included)."""
         self.server = DeskServer(self, v["desk.host"], v["desk.port"], v["desk.token"],
                                  v["desk.frame_rate_hz"], log=self.log.info)
         try:
@@ -179,36 +181,6 @@ class ControlDeskNode(Node):
             self.log.warning(f"no trajectory list for the desk: {exc}")
             return []
 
-    # ------------------------------------------------------------------ loop data
-    def _on_samples(self, data: bytes) -> None:
-        try:
-            samples = messages.samples_from_batch(data)
-        except messages.MessageError as exc:
-            self.log.warning(f"ignoring a sample batch: {exc}", throttle_duration_sec=5.0)
-            return
-        rows = [(s.x, s.p_a, math.nan if s.p_b is None else s.p_b, s.p_l, s.alpha,
-                 float(s.end_left), float(s.end_right)) for s in samples]
-        with self.window_lock:
-            self.window.add_samples([s.stamp_ns for s in samples], rows)
-
-    def _on_reference(self, data: bytes) -> None:
-        try:
-            points = messages.reference_chunk_from_bytes(data)
-        except messages.MessageError as exc:
-            self.log.warning(f"ignoring a reference chunk: {exc}", throttle_duration_sec=5.0)
-            return
-        with self.window_lock:
-            self.window.add_reference([p[0] for p in points], [p[1][0] for p in points])
-
-    def _on_commands(self, data: bytes) -> None:
-        try:
-            _, rows = messages.series_from_bytes(data, [contract.PUMP_CHANNEL])
-        except messages.MessageError as exc:
-            self.log.warning(f"ignoring a command batch: {exc}", throttle_duration_sec=5.0)
-            return
-        with self.window_lock:
-            self.window.add_command([r[0] for r in rows], [r[1][0] for r in rows])
-
     # ------------------------------------------------------------------ states
     def _on_safety(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
@@ -223,11 +195,11 @@ class ControlDeskNode(Node):
         parts = msg.data.split(":")
         if len(parts) >= 2:
             name, state = parts[0], parts[1]
-            with self.window_lock:
-                if state == "running" and (not self.window.tracking
-                                           or self.window.run.trajectory != name):
-                    self.window.run.reset(name)
-                self.window.tracking = state == "running"
+            window = self.feed.window
+            with self.feed.lock:
+                if state == "running" and (not window.tracking or window.run.trajectory != name):
+                    window.run.reset(name)
+                window.tracking = state == "running"
         self.server.broadcast({"type": "reference", "status": msg.data})
 
     def _on_progress(self, msg: String) -> None:
@@ -267,19 +239,21 @@ class ControlDeskNode(Node):
                 self._ident_message()]
 
     def request(self, page: str, req: Request) -> None:
+        if req.op == "all_stop":   # when it came (the log's time), before it waits for the executor
+            self.log.warning(f"all-stop request from {page} received")
         self._requests.put((page, req))
 
     def disconnected(self, page: str) -> None:
         self._closed_pages.put(page)
 
     def frame(self, window_s: float) -> dict:
-        with self.window_lock:
-            self.window.window_s = window_s
-            return self.window.frame()
+        with self.feed.lock:
+            self.feed.window.window_s = window_s
+            return self.feed.window.frame()
 
     def window_csv(self, window_s: float) -> str:
-        with self.window_lock:
-            return window_csv(self.window, window_s)
+        with self.feed.lock:
+            return window_csv(self.feed.window, window_s)
 
     # ------------------------------------------------------------------ requests
     def _drain_requests(self) -> None:
@@ -341,12 +315,12 @@ class ControlDeskNode(Node):
             self.dead_man.release(page, now)
             self._send_manual_if_changed(now)
         elif op == "trajectory":
-            self._set_params(page, op, contract.REFERENCE_NODE,
+            self.tuning.set(page, op, contract.REFERENCE_NODE,
                              [Parameter("trajectory", Parameter.Type.STRING, req["name"])])
         elif op == "params":
-            self._send_params(page, req["node"])
+            self.tuning.send_table(page, req["node"])
         elif op == "set_param":
-            self._set_param(page, req["node"], req["name"], req["value"])
+            self.tuning.set_from_page(page, req["node"], req["name"], req["value"])
         else:
             self._reply(page, op, False, f"{op} is not handled here")
 
@@ -381,9 +355,9 @@ class ControlDeskNode(Node):
 
     def _slow_tick(self) -> None:
         if self.pressure_limit is None:
-            client = self.param_clients[contract.SELECTOR_NODE]
-            if client.services_are_ready():
-                fut = client.get_parameters(["safety.pressure_limit"])
+            if self.tuning.ready(contract.SELECTOR_NODE):
+                fut = self.tuning.clients[contract.SELECTOR_NODE].get_parameters(
+                    ["safety.pressure_limit"])
                 fut.add_done_callback(self._got_pressure_limit)
 
     def _got_pressure_limit(self, fut) -> None:
@@ -395,68 +369,6 @@ class ControlDeskNode(Node):
                              throttle_duration_sec=10.0)
             return
         self.server.broadcast(self._state_message())
-
-    # ------------------------------------------------------------------ parameters
-    def _send_params(self, page: str, node: str) -> None:
-        client = self.param_clients.get(node)
-        if client is None:
-            self._reply(page, "params", False, f"{node} is not a node the desk tunes")
-            return
-        if not client.services_are_ready():
-            self._reply(page, "params", False, f"{node} is not running", node=node)
-            return
-        listed = client.list_parameters()
-
-        def got_list(f) -> None:
-            names = sorted(f.result().result.names)
-            got_desc = client.describe_parameters(names)
-
-            def got_descriptors(fd) -> None:
-                descs = fd.result().descriptors
-                got_vals = client.get_parameters(names)
-
-                def got_values(fv) -> None:
-                    vals = [parameter_value_to_python(pv) for pv in fv.result().values]
-                    rows = parameter_rows(names, descs, vals)
-                    self.server.send(page, {"type": "params", "node": node, "rows": rows})
-                got_vals.add_done_callback(got_values)
-            got_desc.add_done_callback(got_descriptors)
-        listed.add_done_callback(got_list)
-
-    def _set_param(self, page: str, node: str, name: str, value: Any) -> None:
-        if node not in TUNABLE_NODES:
-            self._reply(page, "set_param", False, f"{node} is not a node the desk tunes")
-            return
-        client = self.param_clients[node]
-        if not client.services_are_ready():
-            self._reply(page, "set_param", False, f"{node} is not running")
-            return
-        got = client.describe_parameters([name])
-
-        def described(f) -> None:
-            d = f.result().descriptors[0]
-            try:
-                param = Parameter(name, Parameter.Type(d.type), value_for_set(name, d.type, value))
-            except ValueError as exc:
-                self._reply(page, "set_param", False, str(exc), node=node, name=name)
-                return
-            self._set_params(page, "set_param", node, [param], name=name)
-        got.add_done_callback(described)
-
-    def _set_params(self, page: str, op: str, node: str, params: list, **extra) -> None:
-        client = self.param_clients[node]
-        if not client.services_are_ready():
-            self._reply(page, op, False, f"{node} is not running", node=node, **extra)
-            return
-        fut = client.set_parameters(params)
-
-        def done(f) -> None:
-            r = f.result().results[0]
-            text = "set" if r.successful else (r.reason or "refused")
-            self._reply(page, op, bool(r.successful), text, node=node, **extra)
-            if op == "set_param":
-                self._send_params(page, node)
-        fut.add_done_callback(done)
 
 
 def main(args=None) -> int:

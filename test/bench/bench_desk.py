@@ -1,0 +1,151 @@
+"""Control desk figures (issue 14): the whole graph in real time with the desk and one headless
+Chromium on it, as an operator would have it open.
+
+    test/bench/run.sh bench_desk.py [--clicks 10] [--screenshot log/desk.png] [--short]
+
+Prints: click -> latched state [ms] (the page's clock at the click, this machine's at the state
+message) over --clicks all-stops, each reset from the page; a browser killed and one frozen
+while holding a jog -> the manual command's 0 V [ms]; the frames per second the page drew and
+its ms per frame; the desk's CPU share (its process's CPU time over the wall time, one browser,
+the loop at 1 kHz); the tracking accuracy of the controller's test set run with the desk and the
+browser open (max |e| of the true position, against the 0.1 mm requirement). --screenshot saves
+the page during a run (the README's picture). --short: one click, one trajectory, no screenshot
+unless asked (the default test run checks the script works; its figures are not judged there).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # test/support
+from support import browser, desk_watch  # noqa: E402
+
+from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE, REQUIREMENT  # noqa: E402
+from hyd_backstepping.experiments.session import RigSession  # noqa: E402
+from hyd_backstepping.graph.spec import graph_nodes  # noqa: E402
+from hyd_backstepping.graph.start import start_node  # noqa: E402
+from hyd_backstepping.reference.trajectories import load_trajectory_file  # noqa: E402
+from hyd_msgs_util.config_files import config_path, load_yaml  # noqa: E402
+from hyd_msgs_util.launcher import ProcessGroup  # noqa: E402
+from hyd_msgs_util.stop_causes import StopCause  # noqa: E402
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of process `pid` [s] (/proc/<pid>/stat, clock ticks)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def stats(values: list[float]) -> str:
+    v = sorted(values)
+    return (f"median {v[len(v) // 2] * 1e3:.1f} ms, max {v[-1] * 1e3:.1f} ms"
+            if len(v) > 1 else f"{v[0] * 1e3:.1f} ms")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clicks", type=int, default=10)
+    ap.add_argument("--screenshot", default="")
+    ap.add_argument("--short", action="store_true")
+    opts = ap.parse_args()
+    problem = browser.missing()
+    if problem:
+        print(f"bench_desk: {problem}", file=sys.stderr)
+        return 1
+    os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 80))
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    clicks = 1 if opts.short else opts.clicks
+    names = load_yaml(config_path("trajectories.yaml"))["test_set"]
+    names = ["poly-10mm-2s"] if opts.short else names
+    traj = load_trajectory_file(config_path("trajectories.yaml"))
+
+    rclpy.init()
+    group = ProcessGroup(env=dict(os.environ), echo=None)
+    procs = {s.executable: start_node(group, s)
+             for s in graph_nodes(lockstep=False, desk_params={"desk.port": 0})}
+    session = RigSession("bench_desk")
+    watcher = page = None
+    try:
+        url = browser.desk_url(procs["control_desk"].output)
+        assert url, procs["control_desk"].output()[-2000:]
+        session.wait_for_graph()
+        session.prepare_rig(LOAD_PRESSURE)
+        watcher = desk_watch.Watcher()
+        page = browser.Browser(url)
+        page.wait_for(lambda: page.text("safety-state") == "mode 1", 30, "mode 1")
+        print(f"bench_desk: graph in real time + desk + 1 headless chromium ({url})", flush=True)
+
+        # the tracking runs, with the page following them; the desk's CPU meanwhile
+        desk_pid = procs["control_desk"].proc.pid
+        cpu0, wall0 = cpu_seconds(desk_pid), time.monotonic()
+        fps = []
+        worst = 0.0
+        for i, name in enumerate(names):
+            run = session.run_trajectory(traj[name], reset=[StopCause.REQUEST])
+            fps.append(page.js("return window.deskStats") or {})
+            worst = max(worst, run.max_error)
+            print(f"  {name}: max |e| {run.max_error * 1e6:.1f} um with the desk open", flush=True)
+            if opts.screenshot and i == 0:
+                session.start_trajectory(traj[name], reset=[StopCause.REQUEST])
+                time.sleep(min(traj[name].duration * 0.6, 6.0))
+                page.driver.save_screenshot(opts.screenshot)
+                session.stop_trajectory()
+                print(f"  screenshot: {opts.screenshot}", flush=True)
+        share = (cpu_seconds(desk_pid) - cpu0) / (time.monotonic() - wall0)
+        drawn = [f["fps"] for f in fps if f.get("fps")]
+        per = [f["drawMs"] for f in fps if f.get("drawMs")]
+
+        latch = []
+        for how in ["click", "key"] * max(1, clicks // 2) if clicks > 1 else ["click"]:
+            session.ensure_running(reset=[StopCause.REQUEST])
+            page.wait_for(lambda: page.text("safety-state") == "mode 1", 10, "mode 1")
+            latch.append(desk_watch.latch_latency(page, watcher, procs["selector"].output,
+                                                  procs["control_desk"].output, how))
+            page.wait_for(lambda: page.text("safety-state") == "ALL-STOP LATCHED", 10, "latch")
+
+        dead = {}
+        for how, sig in (("killed", signal.SIGKILL), ("frozen", signal.SIGSTOP)):
+            session.ensure_running(reset=[StopCause.REQUEST])
+            if watcher.state().get("manual") != "True":
+                page.el("take-manual").click()
+                watcher.wait(lambda: watcher.state().get("manual") == "True", 5.0, "manual on")
+            other = browser.Browser(url)
+            try:
+                other.wait_for(lambda: not other.el("jog-plus").get_attribute("disabled"), 30,
+                               "jog enabled")
+                other.js("startJog(1, document.getElementById('jog-plus'))")
+                watcher.wait(lambda: watcher.manual and watcher.manual[-1][2] > 0.0, 5.0, "jog")
+                time.sleep(0.3)
+                dead[how] = desk_watch.dead_man_latency(other, watcher, sig)
+            finally:
+                other.close()
+
+        print(f"click -> latched state: {stats([a for a, _ in latch])} over {len(latch)} (target "
+              f"<= 100 ms); of it the desk -> latch: {stats([b for _, b in latch])}")
+        print(f"browser gone while jogging -> manual 0 V: killed {dead['killed'] * 1e3:.0f} ms, "
+              f"frozen {dead['frozen'] * 1e3:.0f} ms (target <= 200 ms)")
+        if drawn:
+            print(f"plots drawn: {min(drawn):.1f}..{max(drawn):.1f} frames/s, "
+                  f"{sum(per) / max(len(per), 1):.1f} ms per frame (target >= 20 frames/s)")
+        print(f"desk CPU share: {share * 100:.1f} % of a core (1 browser, loop at 1 kHz)")
+        print(f"tracking with the desk open: max |e| {worst * 1e6:.1f} um over {len(names)} "
+              f"trajectories (requirement {REQUIREMENT * 1e6:.0f} um)")
+        return 0
+    finally:
+        if page is not None:
+            page.close()
+        if watcher is not None:
+            watcher.close()
+        session.close()
+        group.stop_all()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,142 @@
+"""What the control desk's tests and benchmark watch on DDS while a browser drives the desk: the
+selector's state, the manual command and the samples, each stamped as it arrives; and the two
+latencies issue 14 names (click -> latched state, browser gone -> manual 0 V)."""
+from __future__ import annotations
+
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from selenium.webdriver.common.action_chains import ActionChains
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from hyd_msgs_util import contract, diagnostics, messages
+
+from .rig_testing import every_message
+
+
+class Watcher:
+    """A node of the test's own, spun in a thread of its own, so that every message is stamped
+    when it arrives (the main thread blocks in selenium's calls)."""
+
+    def __init__(self):
+        self.node = Node("desk_test_watcher")
+        self.lock = threading.Lock()
+        self.safety: list[tuple[float, dict]] = []      # (time.time(), values)
+        self.manual: list[tuple[float, float, float]] = []  # (monotonic, stamp [s], u [V])
+        self.x: list[tuple[int, float]] = []            # (stamp ns, x [m]) from the batches
+        self.node.create_subscription(DiagnosticStatus, contract.SAFETY_STATE.name,
+                                      self._on_safety, every_message(contract.SAFETY_STATE))
+        self.node.create_subscription(JointState, contract.MANUAL_COMMAND.name, self._on_manual,
+                                      every_message(contract.MANUAL_COMMAND))
+        self.node.create_subscription(JointTrajectory, contract.SAMPLE_BATCH.name,
+                                      self._on_batch, contract.SAMPLE_BATCH.qos, raw=True)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def _on_safety(self, msg):
+        with self.lock:
+            self.safety.append((time.time(), diagnostics.values_of(msg)))
+
+    def _on_manual(self, msg):
+        stamp, u = messages.pump_voltage_from_msg(msg)   # the desk stamps it as it sends it
+        with self.lock:
+            self.manual.append((time.monotonic(), stamp * 1e-9, u))
+
+    def _on_batch(self, data):
+        rows = [(s.stamp_ns, s.x) for s in messages.samples_from_batch(data)]
+        with self.lock:
+            self.x = (self.x + rows)[-5000:]
+
+    def state(self) -> dict:
+        with self.lock:
+            return dict(self.safety[-1][1]) if self.safety else {}
+
+    def newest_x(self) -> float:
+        with self.lock:
+            return self.x[-1][1]
+
+    def wait(self, cond, timeout: float, what: str):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if cond():
+                return
+            time.sleep(0.01)
+        raise AssertionError(f"no {what} within {timeout} s (selector state {self.state()})")
+
+    def close(self):
+        self._stop.set()
+        self.thread.join(2.0)
+        self.node.destroy_node()
+
+
+def _latch_times(selector_output: str) -> list[float]:
+    """The wall-clock times [s] of the selector's 'ALL STOP [...]' log lines (its clock is the
+    system clock in real time): the instants it latched and sent its state."""
+    out = []
+    for line in selector_output.splitlines():
+        if "ALL STOP [" in line:
+            try:
+                out.append(float(line.split("] [", 2)[1]))
+            except (IndexError, ValueError):
+                pass
+    return out
+
+
+def _received_times(desk_output: str) -> list[float]:
+    """The wall-clock times [s] the desk's web server took an all-stop request from a page."""
+    return [float(line.split("] [", 2)[1]) for line in desk_output.splitlines()
+            if "all-stop request from" in line and "received" in line]
+
+
+def latch_latency(page, watcher: Watcher, selector_output, desk_output,
+                  how: str = "click") -> tuple[float, float]:
+    """(click -> latch, desk -> latch) [s]: from the all-stop click (or Space key) in `page` --
+    the page's own clock -- and from the desk's receipt of the request, to the selector's latch,
+    which sends the state message (its log line's time: the same machine's clock). Measured at
+    the selector, not at this process's subscriber: a test process busy with the browser and the
+    session added up to 0.3 s of its own here."""
+    n, latched_before = len(watcher.safety), len(_latch_times(selector_output()))
+    received_before = len(_received_times(desk_output()))
+    page.js("window.__t_click = null; document.getElementById('all-stop')"
+            ".addEventListener('click', () => { window.__t_click = "
+            "performance.timeOrigin + performance.now(); }, { once: true });"
+            "document.addEventListener('keydown', () => { window.__t_click = "
+            "performance.timeOrigin + performance.now(); }, { once: true, capture: true });")
+    if how == "click":
+        page.el("all-stop").click()
+    else:
+        ActionChains(page.driver).send_keys(" ").perform()
+    watcher.wait(lambda: any(v.get("stopped") == "True" for _, v in watcher.safety[n:]), 2.0,
+                 "the latched state")
+    deadline = time.monotonic() + 2.0
+    while len(_latch_times(selector_output())) <= latched_before and time.monotonic() < deadline:
+        time.sleep(0.02)     # the log line travels through the process's pipe
+    t_latch = _latch_times(selector_output())[latched_before]
+    t_received = _received_times(desk_output())[received_before]
+    return t_latch - page.js("return window.__t_click") / 1000.0, t_latch - t_received
+
+
+def dead_man_latency(other, watcher: Watcher, sig: int) -> float:
+    """Seconds from signalling `other`'s browser processes (SIGKILL: gone, SIGSTOP: frozen)
+    while it holds a jog, to the desk's first 0 V manual command (its stamp: when the desk sent
+    it); AssertionError if a nonzero command is sent after it."""
+    n = len(watcher.manual)
+    t_gone = time.time()
+    other.signal_browser(sig)
+    watcher.wait(lambda: any(u == 0.0 for _, _, u in watcher.manual[n:]), 2.0, "0 V")
+    t_zero = next(st for _, st, u in watcher.manual[n:] if u == 0.0)
+    time.sleep(0.3)
+    later = [(st, u) for _, st, u in watcher.manual if st > t_zero and u != 0.0]
+    assert not later, f"the manual command came back after 0 V: {later[:3]}"
+    return t_zero - t_gone
