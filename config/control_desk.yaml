@@ -2,10 +2,11 @@
 # websocket. All read-only at run time. Open http://127.0.0.1:8090/ on the rig PC.
 control_desk:
   ros__parameters:
-    nice: -10                  # every thread of the desk: ahead of a browser on a contested CPU
-                               # (the jog's dead-man runs here), behind the loop's SCHED_FIFO ones
+    nice: -10                  # where SCHED_FIFO is refused: ahead of a browser on a contested CPU
     desk:
       host: 127.0.0.1          # this machine only; another address needs desk.token (>= 16 chars)
+      priority: 10             # SCHED_FIFO, below the loop's 50: the jog's dead-man and the all-stop
+                               # path run here (a browser beside it starved it for 0.1-0.5 s)
       port: 8090               # TCP port (0: any free port, the URL is logged)
       token: ""                # secret every page must present (?token=...) off loopback
       frame_rate_hz: 20.0      # Hz, plot frames per page (a 10 s window costs the desk ~5 ms each)

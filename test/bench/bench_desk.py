@@ -18,6 +18,7 @@ import argparse
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -87,16 +88,19 @@ def main() -> int:
         fps = []
         worst = 0.0
         for i, name in enumerate(names):
+            shot = None
+            if opts.screenshot and i == 0:
+                # the page mid-run, taken beside the session (which spins this thread meanwhile)
+                shot = threading.Timer(min(traj[name].duration * 0.7, 12.0),
+                                       page.driver.save_screenshot, (opts.screenshot,))
+                shot.start()
             run = session.run_trajectory(traj[name], reset=[StopCause.REQUEST])
+            if shot is not None:
+                shot.join()
+                print(f"  screenshot: {opts.screenshot}", flush=True)
             fps.append(page.js("return window.deskStats") or {})
             worst = max(worst, run.max_error)
             print(f"  {name}: max |e| {run.max_error * 1e6:.1f} um with the desk open", flush=True)
-            if opts.screenshot and i == 0:
-                session.start_trajectory(traj[name], reset=[StopCause.REQUEST])
-                time.sleep(min(traj[name].duration * 0.6, 6.0))
-                page.driver.save_screenshot(opts.screenshot)
-                session.stop_trajectory()
-                print(f"  screenshot: {opts.screenshot}", flush=True)
         share = (cpu_seconds(desk_pid) - cpu0) / (time.monotonic() - wall0)
         drawn = [f["fps"] for f in fps if f.get("fps")]
         per = [f["drawMs"] for f in fps if f.get("drawMs")]
@@ -119,9 +123,7 @@ def main() -> int:
             try:
                 other.wait_for(lambda: not other.el("jog-plus").get_attribute("disabled"), 30,
                                "jog enabled")
-                other.js("startJog(1, document.getElementById('jog-plus'))")
-                watcher.wait(lambda: watcher.manual and watcher.manual[-1][2] > 0.0, 5.0, "jog")
-                time.sleep(0.3)
+                desk_watch.hold_steadily(other, watcher)
                 dead[how] = desk_watch.dead_man_latency(other, watcher, sig)
             finally:
                 other.close()

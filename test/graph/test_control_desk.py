@@ -230,9 +230,7 @@ def test_a_browser_gone_while_jogging_brings_the_manual_command_to_0_v(desk, how
     try:
         other.wait_for(lambda: not other.el("jog-plus").get_attribute("disabled"), 20,
                        "jog enabled on the second page")
-        other.js("startJog(1, document.getElementById('jog-plus'))")
-        watcher.wait(lambda: watcher.manual and watcher.manual[-1][2] > 0.0, 2.0, "the held jog")
-        time.sleep(0.3)
+        desk_watch.hold_steadily(other, watcher)
         dt = desk_watch.dead_man_latency(other, watcher, sig)
         print(f"\n  browser {how} while jogging: manual command 0 V {dt * 1e3:.0f} ms after")
         assert dt <= DEAD_MAN_LIMIT_S

@@ -127,6 +127,26 @@ def latch_latency(page, watcher: Watcher, selector_output, desk_output,
     return t_latch - page.js("return window.__t_click") / 1000.0, t_latch - t_received
 
 
+def hold_steadily(other, watcher: Watcher, seconds: float = 0.3, timeout: float = 10.0) -> None:
+    """Have `other` hold the + jog until the desk has sent it nonzero for `seconds` on end (the
+    precondition of a dead-man measurement). A page whose repeats lapsed (its browser busy) trips
+    the desk's dead-man; it lets go and presses again, as an operator would."""
+    end = time.monotonic() + timeout
+    other.js("startJog(1, document.getElementById('jog-plus'))")
+    while time.monotonic() < end:
+        time.sleep(0.05)
+        with watcher.lock:
+            recent = [(st, u) for _, st, u in watcher.manual if st > time.time() - seconds]
+            steady = len(recent) >= 3 and all(u > 0.0 for _, u in recent) and \
+                watcher.manual[-1][2] > 0.0 and \
+                min(st for st, _ in recent) < time.time() - seconds + 0.1
+        if steady:
+            return
+        if watcher.manual and watcher.manual[-1][2] == 0.0:
+            other.js("stopJog(); startJog(1, document.getElementById('jog-plus'))")
+    raise AssertionError(f"the page could not hold the jog steadily for {seconds} s")
+
+
 def dead_man_latency(other, watcher: Watcher, sig: int) -> float:
     """Seconds from signalling `other`'s browser processes (SIGKILL: gone, SIGSTOP: frozen)
     while it holds a jog, to the desk's first 0 V manual command (its stamp: when the desk sent

@@ -38,7 +38,7 @@ from hyd_msgs_util import contract, messages
 from hyd_msgs_util.config_files import ConfigError, config_path, load_yaml
 from hyd_msgs_util.node_main import run_node
 from hyd_msgs_util.loop_params import NICE_DEF
-from hyd_msgs_util.realtime import renice
+from hyd_msgs_util.realtime import renice, set_fifo
 from hyd_msgs_util.rig_errors import StartupError
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
 from hyd_msgs_util.valve_modes import default_mode_table
@@ -69,6 +69,8 @@ PARAM_DEFS = (
     ParamDef("desk.hold_timeout_s", "a jog not repeated by its page for this long falls to 0 V",
              "s", 0.06, 0.15, read_only=True),
     NICE_DEF,
+    ParamDef("desk.priority", "SCHED_FIFO priority of every thread of the desk, below the loop's "
+             "(0: none, `nice` only)", "", 0, 49, read_only=True, kind=int),
     ParamDef("desk.manual_period_s", "the manual command is sent this often while manual is on",
              "s", 0.02, 0.1, read_only=True),
 )
@@ -155,13 +157,17 @@ class ControlDeskNode(Node):
         except OSError as exc:
             raise StartupError(f"the desk cannot serve on {v['desk.host']}:{v['desk.port']}: "
                                f"{exc.strerror or exc}") from None
-        # The jog's dead-man runs here: a browser drawing beside it (on the rig PC, on the same
-        # two cores as the loop) starved the desk for 1.3 s once -- a held jog's 0 V came that
-        # late. At nice -10 it gets ~90 % of a CPU it contends for with the browser (nice 0).
-        refused = renice(v["nice"])
+        # The jog's dead-man and the all-stop path run here. At the normal priority, and even at
+        # nice -10, a browser drawing beside it on the two cores the 1 kHz loop shares left the
+        # desk without a CPU for 0.1-0.5 s at times (a killed page's 0 V 564 ms late, an
+        # all-stop 107 ms from the desk's receipt): SCHED_FIFO below the loop (desk.priority),
+        # so only the loop's own threads come first; nice `nice` where the OS refuses it.
+        _, refused = set_fifo(v["desk.priority"]) if v["desk.priority"] else (0, "priority 0")
         if refused:
-            self.log.warning(f"{refused}: the desk runs at the normal priority, a busy browser "
-                             "beside it can delay the jog's dead-man")
+            refused_nice = renice(v["nice"])
+            self.log.warning(f"{refused}: the desk runs at nice {v['nice']}"
+                             + (f" -- not even that: {refused_nice}" if refused_nice else "")
+                             + "; a busy browser beside it can delay the jog's dead-man")
         shown = url + ("?token=<desk.token>" if access.token_required(v["desk.host"]) else "")
         self.log.info(f"control desk on {shown} (jog dead-man {v['desk.hold_timeout_s']:g} s)")
 
