@@ -28,16 +28,25 @@ fi
 # copies it into the package; and Debian's chromium + chromium-driver for the desk's browser tests
 DESK="$HYD_RIG_ROOT/src/hyd_io_bridge"
 want_js="$(sha256sum "$DESK/package-lock.json" | cut -d' ' -f1)"
+# (neither stops the set-up if it fails: everything but the desk works without them, and the
+# desk and its tests say what is missing)
 if [ "$want_js" != "$(cat "$DESK/node_modules/.hyd-rig-lock" 2>/dev/null || true)" ]; then
-  command -v npm >/dev/null || { say "npm is needed for the desk's plotting library (apt-get install -y npm)"; exit 1; }
-  say "installing the desk's plotting library (npm ci in src/hyd_io_bridge)"
-  (cd "$DESK" && npm ci --no-audit --no-fund --loglevel=error >/dev/null)
-  echo "$want_js" > "$DESK/node_modules/.hyd-rig-lock"
+  if ! command -v npm >/dev/null; then
+    say "npm missing: the control desk will not start (apt-get install -y npm, then run this again)"
+  else
+    say "installing the desk's plotting library (npm ci in src/hyd_io_bridge)"
+    if (cd "$DESK" && npm ci --no-audit --no-fund --loglevel=error >/dev/null); then
+      echo "$want_js" > "$DESK/node_modules/.hyd-rig-lock"
+    else
+      say "npm ci in src/hyd_io_bridge FAILED: the control desk will not start"
+    fi
+  fi
 fi
 if [ ! -x /usr/bin/chromium ] || [ ! -x /usr/bin/chromedriver ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     say "installing chromium and chromium-driver (the desk's browser tests)"
-    apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null
+    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; } >/dev/null 2>&1 \
+      || say "apt-get could not install chromium / chromium-driver: the desk's browser tests will fail"
   else
     say "chromium / chromium-driver missing and not installable here: the desk's browser tests will fail (apt-get install -y chromium chromium-driver)"
   fi
