@@ -23,7 +23,7 @@ JOG_REPEAT_S = 0.05
 class DeadMan:
     """Which page holds a jog, with what command, until when."""
 
-    hold_timeout_s: float = 0.15     # s of wall time without a hold: 0 V
+    hold_timeout_s: float = 0.12     # s of wall time without a hold: 0 V
     u_max: float = 10.0              # V, the pump command's range
     holder: Optional[str] = None     # the page (connection id) that holds the jog
     u: float = 0.0                   # V while held
