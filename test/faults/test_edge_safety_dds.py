@@ -88,7 +88,9 @@ def test_simulator_selector_killed_mid_move_0_v_and_mode_2_within_its_timeout(si
     f = kill_selector_mid_move(op, sel, "plant_sim", TIMEOUT_S, "actuator_timeout_stamp_ns")
     rep = f["report"]
     print(figures("simulator", f, TIMEOUT_S))
-    assert rep["actuator_timeouts"] == "1" and rep["actuator_timeout_active"] == "True", rep
+    # one timeout more than before the kill (a start-up stall may have counted one already)
+    assert int(rep["actuator_timeouts"]) == f["timeouts_before"] + 1, (f["timeouts_before"], rep)
+    assert rep["actuator_timeout_active"] == "True", rep
     assert "no actuator pump command" in rep["actuator_timeout_cause"], rep
     assert rep["level"] == diagnostics.ERROR and rep["mode"] == "2", rep
     assert rep["pump_voltage_v"] == "0"

@@ -82,7 +82,9 @@ def test_bridge_selector_killed_mid_move_0_v_and_mode_2_within_its_timeout(modbu
     probe.spin_until(lambda: op.report("plant_sim").get("mode") == "2", 3.0, "mode 2 on the rig")
     rig_rep = op.report("plant_sim")
     print(figures("Modbus path", f, BRIDGE_TIMEOUT_S))
-    assert rep["actuator_timeouts"] == "1" and rep["actuator_timeout_active"] == "True"
+    # one timeout more than before the kill (a start-up stall may have counted one already)
+    assert int(rep["actuator_timeouts"]) == f["timeouts_before"] + 1, (f["timeouts_before"], rep)
+    assert rep["actuator_timeout_active"] == "True", rep
     assert "no actuator pump command" in rep["actuator_timeout_cause"], rep
     assert rep["level"] == diagnostics.ERROR, rep
     assert rig_rep["pump_voltage_v"] == "0", rig_rep   # what the rig got over Modbus

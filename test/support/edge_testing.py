@@ -122,6 +122,8 @@ def kill_selector_mid_move(op: Operator, selector, edge: str, timeout_s: float, 
     # the selector drives the piston up to the kill (no all-stop of its own: then it would be
     # its 0 V, not the edge's timeout, that stops the piston)
     assert v_kill > 5e-3 and op.values()["stopped"] == "False", (v_kill, op.values())
+    # the timeouts the edge had counted before (one at start-up is possible: see below)
+    timeouts_before = int(op.report(edge).get("actuator_timeouts", "0") or "0")
     kill_ns = time.time_ns()   # the nodes' ROS clock is this system clock (real time)
     os.kill(selector.proc.pid, signal.SIGKILL)
     assert selector.wait(5.0) == -signal.SIGKILL
@@ -145,7 +147,8 @@ def kill_selector_mid_move(op: Operator, selector, edge: str, timeout_s: float, 
     rest_ns, x_rest = after[i][0], after[i][1][0]
     zero_ns = int(rep[zero_key])
     v_braking = next(xv[1] for st, xv in after if st >= zero_ns + 25_000_000)
-    return dict(v_kill=v_kill, report=rep, zero_ms=(zero_ns - kill_ns) * 1e-6,
+    return dict(v_kill=v_kill, report=rep, timeouts_before=timeouts_before,
+                zero_ms=(zero_ns - kill_ns) * 1e-6,
                 rest_ms=(rest_ns - kill_ns) * 1e-6, v_braking=v_braking,
                 travel_um=(x_rest - after[0][1][0]) * 1e6, hold_um=abs(after[-1][1][0] - x_rest) * 1e6)
 
