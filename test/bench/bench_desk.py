@@ -116,17 +116,8 @@ def main() -> int:
         dead = {}
         for how, sig in (("killed", signal.SIGKILL), ("frozen", signal.SIGSTOP)):
             session.ensure_running(reset=[StopCause.REQUEST])
-            if watcher.state().get("manual") != "True":
-                page.el("take-manual").click()
-                watcher.wait(lambda: watcher.state().get("manual") == "True", 5.0, "manual on")
-            other = browser.Browser(url)
-            try:
-                other.wait_for(lambda: not other.el("jog-plus").get_attribute("disabled"), 30,
-                               "jog enabled")
-                desk_watch.hold_steadily(other, watcher)
-                dead[how] = desk_watch.dead_man_latency(other, watcher, sig)
-            finally:
-                other.close()
+            dead[how] = desk_watch.second_browser_gone_while_jogging(
+                page, url, watcher, sig, lambda: session.ensure_running(reset=[StopCause.REQUEST]))
 
         print(f"click -> latched state: {stats([a for a, _ in latch])} over {len(latch)} (target "
               f"<= 100 ms); of it the desk -> latch: {stats([b for _, b in latch])}")

@@ -222,17 +222,7 @@ def test_manual_jog_moves_the_piston_and_a_give_back_that_is_not_bumpless_is_ref
 @pytest.mark.parametrize("how,sig", [("killed", signal.SIGKILL), ("frozen", signal.SIGSTOP)])
 def test_a_browser_gone_while_jogging_brings_the_manual_command_to_0_v(desk, how, sig):
     group, session, watcher, page, url, desk_proc = desk
-    if watcher.state().get("manual") != "True":
-        session.ensure_running(reset=[contract_stop_request()])
-        page.el("take-manual").click()
-        watcher.wait(lambda: watcher.state().get("manual") == "True", 2.0, "manual on")
-    other = browser.Browser(url)
-    try:
-        other.wait_for(lambda: not other.el("jog-plus").get_attribute("disabled"), 20,
-                       "jog enabled on the second page")
-        desk_watch.hold_steadily(other, watcher)
-        dt = desk_watch.dead_man_latency(other, watcher, sig)
-        print(f"\n  browser {how} while jogging: manual command 0 V {dt * 1e3:.0f} ms after")
-        assert dt <= DEAD_MAN_LIMIT_S
-    finally:
-        other.close()
+    dt = desk_watch.second_browser_gone_while_jogging(
+        page, url, watcher, sig, lambda: session.ensure_running(reset=[contract_stop_request()]))
+    print(f"\n  browser {how} while jogging: manual command 0 V {dt * 1e3:.0f} ms after")
+    assert dt <= DEAD_MAN_LIMIT_S

@@ -160,3 +160,22 @@ def dead_man_latency(other, watcher: Watcher, sig: int) -> float:
     later = [(st, u) for _, st, u in watcher.manual if st > t_zero and u != 0.0]
     assert not later, f"the manual command came back after 0 V: {later[:3]}"
     return t_zero - t_gone
+
+
+def second_browser_gone_while_jogging(page, url: str, watcher: Watcher, sig: int,
+                                      ensure_running) -> float:
+    """dead_man_latency for a second browser that holds the jog on the desk at `url` (manual
+    override taken on `page` first if it is off, after `ensure_running()`), then is signalled."""
+    from .browser import Browser
+    if watcher.state().get("manual") != "True":
+        ensure_running()
+        page.el("take-manual").click()
+        watcher.wait(lambda: watcher.state().get("manual") == "True", 5.0, "manual on")
+    other = Browser(url)
+    try:
+        other.wait_for(lambda: not other.el("jog-plus").get_attribute("disabled"), 30,
+                       "jog enabled on the second page")
+        hold_steadily(other, watcher)
+        return dead_man_latency(other, watcher, sig)
+    finally:
+        other.close()
