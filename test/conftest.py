@@ -33,6 +33,38 @@ def no_collector_pause():
     gc.enable()
 
 
+@pytest.fixture(autouse=True)
+def trace_load(request):
+    """HYD_TEST_TRACE=<file>: one line per test with what the run carries along (for looking into
+    failures that only full runs show): the test process's CPU seconds and threads, processes
+    other than the test's own shell still alive, the load average."""
+    path = os.environ.get("HYD_TEST_TRACE")
+    if not path:
+        yield
+        return
+    import threading
+    import time
+    t0, c0 = time.monotonic(), time.process_time()
+    yield
+    others = []
+    for pid in os.listdir("/proc"):
+        if pid.isdigit() and int(pid) != os.getpid():
+            try:
+                cmd = open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode()
+                stat = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if "python" in cmd or "chrom" in cmd:
+                others.append(f"{pid}:{(int(stat[11]) + int(stat[12])) / 100:.0f}s:{cmd[:80]}")
+    rss = open("/proc/self/statm").read().split()[1]
+    with open(path, "a") as f:
+        f.write(f"{request.node.nodeid} wall {time.monotonic() - t0:.1f} cpu "
+                f"{time.process_time() - c0:.1f} threads {threading.active_count()} rss "
+                f"{int(rss) * 4096 >> 20} MiB load {os.getloadavg()[0]:.2f} others {len(others)}\n")
+        for o in others:
+            f.write(f"    {o}\n")
+
+
 @pytest.fixture(scope="session")
 def ros():
     """rclpy initialised once for the session (in this test process)."""

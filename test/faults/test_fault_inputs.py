@@ -299,8 +299,12 @@ def plant_report(diag):
     return {}
 
 
-def inject_actuator_faults(probe, diag):
-    """Valid commands first (2 V, mode 2, 50 bar), then every bad one; the plant's report after."""
+def inject_actuator_faults(probe, diag, refused=None):
+    """Valid commands first (2 V, mode 2, 50 bar), then every bad one; the plant's report after.
+    `refused(n)`, if given, is true once the node under test has refused n bad commands: each bad
+    command then waits for its own refusal (up to 5 s) before the next goes out. Without it they
+    go 50 ms apart -- too close for a latched topic (keep last 1): in CI a busy receiver took only
+    the newer of two bad valve patterns, or the probe the newer of two all-stop requests."""
     pubs = {t.name: probe.publisher(t, ty) for t, ty in (
         (contract.PUMP_VOLTAGE, JointState), (contract.VALVES, UInt8MultiArray),
         (contract.LOAD_PRESSURE, FluidPressure))}
@@ -319,9 +323,11 @@ def inject_actuator_faults(probe, diag):
         messages.pump_voltage_msg(2.0, 0)))
     cases = actuator_cases()
     try:
-        for _, topic, m in cases:
+        for n, (label, topic, m) in enumerate(cases, 1):
             pubs[topic.name].publish(m)
             probe.spin_for(0.05)
+            if refused is not None:
+                probe.spin_until(lambda: refused(n), 5.0, f"the refusal of bad command {n} ({label})")
         probe.spin_for(1.3)   # the next 1 Hz report
     finally:
         probe.node.destroy_timer(keep)
@@ -353,7 +359,8 @@ def test_io_bridge_refuses_every_bad_actuator_command_requests_all_stop_and_neve
     assert br.wait_for_output("I/O bridge up", 20.0), br.output()
     diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
     stops = probe.collect(contract.ALL_STOP_REQUEST, String, every_message(contract.ALL_STOP_REQUEST))
-    cases, rep = inject_actuator_faults(probe, diag)
+    cases, rep = inject_actuator_faults(
+        probe, diag, refused=lambda n: sum("refused" in s.data for s in stops) >= n)
     refusals = [s.data for s in stops if "refused" in s.data]
     print(f"\n  I/O bridge: {len(refusals)} of {len(cases)} bad commands refused with an all-stop "
           f"request; on the rig's outputs: {rep['pump_voltage_v']} V, "

@@ -46,26 +46,43 @@ def test_only_the_loop_reads_the_loop_topics(graph):
 
 def test_everything_but_the_loop_travels_at_50_hz_or_less(graph):
     """Counted over 3 s at a subscriber of every non-loop topic: no topic above 55 messages a
-    second; the batches carry every period's row (1000 rows a second)."""
+    second, the batches among them; and the batches carry every period's row: the rows of the
+    sample batches between two of the simulator's reports are its steps between them, those of
+    the actuator command batches the selector's commands (its own counts, on /diagnostics). Not
+    rows per second of wall time: a loop a busy machine slowed (seen in CI: the controller answered
+    90 % of the samples for 3 s) publishes fewer rows, and every one of them is in a batch."""
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.qos import QoSProfile
+    from hyd_msgs_util import diagnostics, messages
+    from hyd_msgs_util.recorder_node import message_class
     s = graph.session
     counts, rows = {}, {}
+    # per node that counts what it batches: (its counter's value, rows received by then) per report
+    batched = {contract.SAMPLE_BATCH.name: ("plant_sim", "steps"),
+               contract.PUMP_VOLTAGE_BATCH.name: ("selector", "commands")}
+    marks = {b: [] for b in batched}
 
     def counter(topic):
         def on(data):
             counts[topic] = counts.get(topic, 0) + 1
-            if topic in (contract.SAMPLE_BATCH.name, contract.PUMP_VOLTAGE_BATCH.name):
-                from hyd_msgs_util import messages
+            if topic in batched:
                 rows[topic] = rows.get(topic, 0) + len(messages.series_from_bytes(data)[1])
         return on
-    from hyd_msgs_util.recorder_node import message_class
+
+    def on_diag(msg):
+        for st in msg.status:
+            v = diagnostics.values_of(st)
+            for batch, (node, key) in batched.items():
+                if st.name.startswith(node) and key in v:
+                    marks[batch].append((int(v[key]), rows.get(batch, 0)))
     subs = [s.node.create_subscription(message_class(t.type_name), t.name, counter(t.name),
                                        QoSProfile(depth=1000, reliability=t.qos.reliability,
                                                   durability=t.qos.durability), raw=True)
             for t in contract.TOPICS if not t.loop]
+    subs.append(s.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS.name, on_diag,
+                                           QoSProfile(depth=100)))
     s._pause(1.0)
     counts.clear()
-    rows.clear()
     t0 = time.monotonic()
     s._pause(3.0)
     dt = time.monotonic() - t0
@@ -76,9 +93,16 @@ def test_everything_but_the_loop_travels_at_50_hz_or_less(graph):
     assert all(r <= 55.0 for r in rates.values()), rates
     for batch in (contract.SAMPLE_BATCH.name, contract.PUMP_VOLTAGE_BATCH.name,
                   contract.GROUND_TRUTH.name, contract.REFERENCE.name):
-        assert 40.0 <= rates.get(batch, 0.0) <= 55.0, (batch, rates)
-    for batch, n in rows.items():
-        assert 950 <= n / dt <= 1050, (batch, n / dt)
+        assert rates.get(batch, 0.0) > 0.0, (batch, rates)
+    for batch, m in marks.items():
+        assert len(m) >= 3, (batch, m)   # 1 Hz reports over 4 s
+        (c0, r0), (c1, r1) = m[0], m[-1]
+        published, received = c1 - c0, r1 - r0
+        print(f"  {batch}: {received} rows for {published} published ({published / (len(m) - 1):.0f}/s)")
+        assert published > 500, (batch, m)
+        # at each report up to a batch's rows are not yet flushed, and a batch may be on the way:
+        # the two ends' lags differ by at most 2 batches (a lost batch is 20 rows)
+        assert abs(received - published) <= 2 * 20, (batch, m)
     assert graph.session.safety.get("stopped") == "False", graph.session.safety
 
 

@@ -8,6 +8,7 @@ from support.isolation import node_echo
 from diagnostic_msgs.msg import DiagnosticArray
 from trajectory_msgs.msg import JointTrajectory
 
+from hyd_backstepping.experiments.errors import SessionError
 from hyd_backstepping.experiments.session import RigSession
 from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE
 from hyd_backstepping.graph.start import start_node
@@ -98,7 +99,11 @@ def loop_runs_again(g: Graph, expected: StopCause) -> str:
     s = g.session
     # every node up and hearing the others: the selector the restarted controller too (its
     # count of controller commands grows), the controller the reference node (no fault)
-    s.wait_for_graph(30.0)
+    try:
+        s.wait_for_graph(30.0)
+    except SessionError as exc:   # what the nodes said is what tells why (seen once in CI)
+        said = {f"{p.name} ({p.proc.pid})": p.output()[-1500:] for p in g.group.nodes}
+        raise AssertionError(f"{exc}; the nodes' last output: {said}") from exc
     s.ensure_running(reset=(expected,))
     n = len(g.pump)
     s._pause(1.5)

@@ -4,7 +4,7 @@ RigSession (session.py)."""
 from __future__ import annotations
 
 import time
-from typing import Sequence
+from typing import Callable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -45,11 +45,15 @@ class GraphClient:
         self.executor.remove_node(self.node)
         self.node.destroy_node()
 
-    def spin_until(self, cond, timeout: float, what: str) -> None:
+    def spin_until(self, cond: Callable[[], bool], timeout: float,
+                   what: str | Callable[[], str]) -> None:
+        """Spin until `cond()` holds; else a SessionError after `timeout` [s] naming `what` (a
+        text, or a function giving it then: what the wait saw last goes into the error)."""
         end = time.monotonic() + timeout
         while not cond():
             if time.monotonic() > end:
-                raise SessionError(f"timed out after {timeout:g} s waiting for {what}")
+                said = what() if callable(what) else what
+                raise SessionError(f"timed out after {timeout:g} s waiting for {said}")
             for _ in range(50 if self.draining() else 1):  # drain a burst, then check again
                 self.executor.spin_once(timeout_sec=0.01)
 

@@ -160,7 +160,9 @@ class RigSession(GraphClient):
         # the reference node's publisher answers 0 V for want of points (seen: a PID controller
         # and a reference node started together faulted on the first 150 samples of the run)
         self.spin_until(lambda: self.rec.controller.get("fault") == "", timeout,
-                        f"{self.controller} answering with references (no fault in its report)")
+                        lambda: f"{self.controller} answering with references (no fault in its "
+                                f"report; its last: {self.rec.controller.get('fault')!r}, "
+                                f"{self.rec.controller.get('faults')} faults)")
 
     def wait_for_nodes(self, nodes: Sequence[str], timeout: float = 60.0) -> None:
         """Until these nodes' parameter services answer, and the selector's safety state is in."""
