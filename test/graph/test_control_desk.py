@@ -48,7 +48,12 @@ def desk(ros):
         session.prepare_rig(LOAD_PRESSURE)     # 50 bar load, mode 1
         watcher = Watcher()
         page = browser.Browser(url)
-        page.wait_for(lambda: page.text("safety-state").startswith("mode"), 20, "the selector's state")
+        try:
+            page.wait_for(lambda: page.text("safety-state").startswith("mode"), 20,
+                          "the selector's state")
+        except AssertionError as exc:   # what the page shows instead, and the selector's own
+            raise AssertionError(f"{exc}: the page shows {page.text('safety-state')!r} "
+                                 f"({page.text('conn')}); the selector: {session.safety}") from exc
         yield group, session, watcher, page, url, procs["control_desk"]
     finally:
         if page is not None:
@@ -80,6 +85,9 @@ def test_page_loads_and_its_values_are_the_topic_s(desk):
     series = page.js("return charts.map(u => u.data.length)")
     points = page.js("return charts[0].data[0].length")
     assert series == [3, 4, 2, 4, 2] and points == 800, (series, points)
+    # the error chart's band is the requirement the desk serves (hyd_msgs_util's, not the page's own)
+    band = page.js("return [charts[1].data[2][799], charts[1].data[3][799]]")
+    assert band == [pytest.approx(REQUIREMENT * 1e6), pytest.approx(-REQUIREMENT * 1e6)], band
     # the charts themselves follow: their newest bucket moves on with the rig's time
     end1 = page.js("return charts[0].data[0][799]")
     time.sleep(1.0)
@@ -87,7 +95,8 @@ def test_page_loads_and_its_values_are_the_topic_s(desk):
     assert end2 > end1 + 0.5, f"the charts' time axis went {end1} -> {end2} s in 1 s"
     stats = page.js("return window.deskStats") or {}
     print(f"\n  desk page: x {x_page:.3f} mm (topic {x_topic:.4f} mm), plots "
-          f"{stats.get('fps', 0):.1f} frames/s drawn, {stats.get('drawMs') or 0:.1f} ms each")
+          f"{stats.get('fps', 0):.1f} frames/s drawn, {stats.get('drawMs') or 0:.1f} ms each, "
+          f"{stats.get('frameBytes', 0) / 1e3:.0f} kB of JSON each")
     csv = page.js("return fetch('window.csv?window=5').then(r => r.text())")
     lines = csv.strip().split("\n")
     assert lines[0].startswith("stamp_ns,t_s,x_m") and len(lines) > 4000, lines[:2]
@@ -104,6 +113,7 @@ def test_mode_buttons_and_two_pages_see_one_state_and_a_reload_nothing_stale(des
             p.wait_for(lambda: p.text("safety-state") == "mode 2", 5,
                        f"mode 2 on the {name} page (its connection: {p.text('conn')})")
         other.driver.refresh()
+        other.at_normal_priority()   # a reload may start a new renderer (at nice 5, browser.py)
         other.wait_for(lambda: other.text("safety-state") == "mode 2", 20, "mode 2 after a reload")
         assert other.text("safety-reply") == "" and other.text("manual-reply") == ""
         other.el("mode-1").click()

@@ -4,6 +4,17 @@ Debian's chromium and chromium-driver (/usr/bin/chromium, /usr/bin/chromedriver;
 installs them where apt-get can). Started as the workplace's probe did: headless, no sandbox (root),
 no GPU, and without background networking (this machine's closed network refuses it, many
 connections at a time), each browser with an empty profile of its own.
+
+And without the right to raise its own priority, as an operator's browser runs on a rig PC (a
+user's process): Chromium sets its browser and I/O threads to nice -8 where it may -- as root here
+it may, and then its main thread (~30 % of a core drawing the desk) outweighed the reference node
+(nice -10, the test process at 0) and the rig's nodes lost periods (a 5 mm step tracked to 1.1 mm,
+jogs that did not move). The driver starts under `setpriv` with CAP_SYS_NICE out of its bounding
+set, so neither it nor any browser process it starts can raise a priority. Headless, Chromium
+also starts a page's renderer at nice 5, as for a tab in the background, and keeps it there
+(measured: the renderer, the page's timers and the jog's repeats in it, at nice 5 while drawing
+the desk at ~30 % of a core; a shown tab's renderer runs at 0). Once the page is loaded every
+browser thread is set to nice 0 (`at_normal_priority`): a user's foreground browser.
 """
 from __future__ import annotations
 
@@ -21,6 +32,7 @@ from selenium.webdriver.common.by import By
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
+SETPRIV = "/usr/bin/setpriv"    # util-linux
 FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
          "--disable-quic", "--no-first-run", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--window-size=1600,1000",
@@ -31,10 +43,27 @@ FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-u
 
 def missing() -> str:
     """'' if the browser and its driver are installed, else what is missing and how to get it."""
-    gone = [p for p in (CHROMIUM, CHROMEDRIVER) if not Path(p).exists()]
+    gone = [p for p in (CHROMIUM, CHROMEDRIVER, SETPRIV) if not Path(p).exists()]
     return ("" if not gone else
-            f"{', '.join(gone)} missing: apt-get install -y chromium chromium-driver "
+            f"{', '.join(gone)} missing: apt-get install -y chromium chromium-driver util-linux "
             "(test/setup_env.sh does it where it can)")
+
+
+_DRIVER: Optional[str] = None
+
+
+def _unprivileged_driver() -> str:
+    """A wrapper that starts chromedriver without CAP_SYS_NICE (bounding set: its children cannot
+    get it back), written once per test process."""
+    global _DRIVER
+    if _DRIVER is None:
+        path = Path(tempfile.mkdtemp(prefix="hyd-desk-driver-")) / "chromedriver"
+        path.write_text("#!/bin/sh\n"
+                        f"exec {SETPRIV} --inh-caps=-sys_nice --bounding-set=-sys_nice -- "
+                        f'{CHROMEDRIVER} "$@"\n')
+        path.chmod(0o755)
+        _DRIVER = str(path)
+    return _DRIVER
 
 
 class Browser:
@@ -50,9 +79,24 @@ class Browser:
         # the driver in a session of its own: every browser process stays in it, also one its
         # zygote forked and the OS re-parented (not a descendant by ppid any more)
         self.driver = webdriver.Chrome(
-            service=Service(CHROMEDRIVER, popen_kw={"start_new_session": True}), options=opts)
+            service=Service(_unprivileged_driver(), popen_kw={"start_new_session": True}),
+            options=opts)
         self.driver.set_script_timeout(10)
         self.driver.get(url)
+        self.at_normal_priority()
+
+    def at_normal_priority(self) -> None:
+        """Every thread of every browser process at nice 0 (see the module's docstring)."""
+        for pid in self.processes():
+            try:
+                tids = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+            except OSError:
+                continue
+            for tid in tids:
+                try:
+                    os.setpriority(os.PRIO_PROCESS, tid, 0)   # Linux: one thread's nice
+                except OSError:
+                    pass   # gone meanwhile
 
     def el(self, element_id: str):
         return self.driver.find_element(By.ID, element_id)

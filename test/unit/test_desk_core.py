@@ -10,7 +10,7 @@ import pytest
 from hyd_io_bridge.desk import access
 from hyd_io_bridge.desk.dead_man import DeadMan
 from hyd_io_bridge.desk.param_table import parameter_rows, unit_of, value_for_set
-from hyd_io_bridge.desk.plot_window import (PlotWindow, SAMPLE_FIELDS, bucket_min_max,
+from hyd_io_bridge.desk.plot_window import (JSON_DECIMALS, PlotWindow, SAMPLE_FIELDS, bucket_min_max,
                                             bucket_times, window_csv)
 from hyd_io_bridge.desk.requests import RequestError, parse
 
@@ -57,7 +57,13 @@ def test_frame_holds_the_window_the_error_and_the_run_max():
     assert f["run"]["max_abs_e"] == pytest.approx(20e-6, abs=1e-9)
     assert f["run"]["samples"] == 20_000
     assert f["last"]["p_l"] == 50e5
-    json.dumps(f, allow_nan=False)      # what goes to the page is plain JSON
+    text = json.dumps(f, allow_nan=False)      # what goes to the page is plain JSON
+    # every trace at the resolution its unit needs (plot_window.JSON_DECIMALS), not at 1e-9:
+    # 8 traces x 400 buckets' min and max in ~40 kB, not ~100 kB
+    assert set(f["traces"]) == set(JSON_DECIMALS)
+    assert len(text) < 50_000, len(text)
+    x = [v for v in f["traces"]["x"] if v is not None]
+    assert x and all(round(v, 7) == v for v in x)
 
 
 def test_window_is_clamped_and_nan_refused():

@@ -41,6 +41,7 @@ from hyd_msgs_util.loop_params import NICE_DEF
 from hyd_msgs_util.realtime import renice, set_fifo
 from hyd_msgs_util.rig_errors import StartupError
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
+from hyd_msgs_util.tracking_requirement import TRACKING_REQUIREMENT_M
 from hyd_msgs_util.valve_modes import default_mode_table
 
 from . import access
@@ -239,7 +240,8 @@ class ControlDeskNode(Node):
     def connected(self, page: str) -> list[dict]:
         modes = [{"n": m.number, "name": m.name} for m in self.table]
         return [{"type": "hello", "page": page, "modes": modes, "trajectories": self.trajectories,
-                 "jog_repeat_s": JOG_REPEAT_S, "tunable": list(TUNABLE_NODES)},
+                 "jog_repeat_s": JOG_REPEAT_S, "tunable": list(TUNABLE_NODES),
+                 "band_m": TRACKING_REQUIREMENT_M},
                 self._state_message(),
                 {"type": "reference", "status": self.reference_status},
                 self._ident_message()]

@@ -109,9 +109,16 @@ def bucket_min_max(t: np.ndarray, y: np.ndarray, t0: int, dt: float, buckets: in
     return out[:, 0] if one else out
 
 
-def _plain(v: np.ndarray) -> list:
-    """A trace for JSON: rounded to 1e-9 of its unit, NaN as None (an empty bucket: a gap)."""
-    return [None if x != x else x for x in np.round(v, 9).tolist()]   # x != x: NaN
+JSON_DECIMALS = {"x": 7, "x_d": 7, "e": 8, "alpha": 7, "u": 4, "p_a": 0, "p_b": 0, "p_l": 0}
+"""Decimals of its SI unit each trace keeps on its way to the page: 0.1 um of a position (the
+encoder's step is 1 um), 10 nm of the error, 0.1 mV of u, 1 Pa of a pressure (the ADC's step
+is ~1 kPa). Finer is noise the page cannot show, and it costs 20 times a second: the desk
+encodes every frame, the page parses it (a pressure at 1e-9 Pa took 17 characters, at 1 Pa 9)."""
+
+
+def _plain(v: np.ndarray, decimals: int) -> list:
+    """A trace for JSON: rounded to `decimals` of its unit, NaN as None (an empty bucket: a gap)."""
+    return [None if x != x else x for x in np.round(v, decimals).tolist()]   # x != x: NaN
 
 
 def bucket_times(t0: int, dt: float, buckets: int) -> np.ndarray:
@@ -232,12 +239,12 @@ class PlotWindow:
         traces: dict[str, list] = {}
 
         def put(name: str, t: np.ndarray, y: np.ndarray) -> None:
-            traces[name] = _plain(bucket_min_max(t, y, t0, dt, self.buckets))
+            traces[name] = _plain(bucket_min_max(t, y, t0, dt, self.buckets), JSON_DECIMALS[name])
 
         ts, vs = self.samples.since(t0)
         reduced = bucket_min_max(ts, vs[:, :len(SAMPLE_TRACES)], t0, dt, self.buckets)
         for i, name in enumerate(SAMPLE_TRACES):
-            traces[name] = _plain(reduced[:, i])
+            traces[name] = _plain(reduced[:, i], JSON_DECIMALS[name])
         tr, xr = self.reference.since(t0)
         put("x_d", tr, xr[:, 0])
         te, e = self.error(ts, vs[:, 0])

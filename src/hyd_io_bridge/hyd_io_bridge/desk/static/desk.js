@@ -2,10 +2,10 @@
 // (m -> mm / µm, Pa -> bar). Every button is a request the desk passes to the node that owns it.
 "use strict";
 
-const M_TO_MM = 1e3, M_TO_UM = 1e6, PA_TO_BAR = 1e-5, BAND_UM = 100;   // ±0.1 mm requirement
+const M_TO_MM = 1e3, M_TO_UM = 1e6, PA_TO_BAR = 1e-5;
 const $ = (id) => document.getElementById(id);
 let ws = null, hello = null, safety = {}, paused = false, jogTimer = null, jogPage = false;
-let pending = null, drawn = 0, drawnAt = performance.now(), lastFrame = null;
+let pending = null, drawn = 0, drawnAt = performance.now(), lastFrame = null, frameBytes = 0;
 let limitBar = null, drawMs = 0;
 
 function send(obj) {
@@ -28,7 +28,7 @@ function connect() {
                       send({ op: "window", s: Number($("window").value) }); };
   ws.onclose = () => { $("conn").textContent = "disconnected: reconnecting"; $("conn").className = "bad";
                        stopJog(); setTimeout(connect, 1000); };
-  ws.onmessage = (ev) => handle(JSON.parse(ev.data));
+  ws.onmessage = (ev) => { if (ev.data.startsWith('{"t_end"')) frameBytes = ev.data.length; handle(JSON.parse(ev.data)); };
 }
 
 function handle(m) {
@@ -50,6 +50,7 @@ function handle(m) {
 // ------------------------------------------------------------------ set-up
 function setUp(m) {
   hello = m;
+  makeCharts();   // the error chart's band lines carry the requirement's value
   const modes = $("modes"); modes.innerHTML = "";
   for (const md of m.modes) {
     const b = document.createElement("button");
@@ -173,20 +174,22 @@ function showParams(m) {
 // with a shared cursor. Drag selects a time span (zoom), a double click goes back to following.
 const CHARTS = [
   { label: "x, x_d [mm]", series: [["x", M_TO_MM, "#1565c0"], ["x_d", M_TO_MM, "#ef6c00"]], flat: 0.05 },
-  { label: "e [µm]", series: [["e", M_TO_UM, "#2e7d32"]], band: BAND_UM, flat: 120 },
+  { label: "e [µm]", series: [["e", M_TO_UM, "#2e7d32"]], band: true, flat: 120 },   // ±hello.band_m
   { label: "u [V]", series: [["u", 1, "#6a1b9a"]], flat: 0.5 },
   { label: "p [bar]", series: [["p_a", PA_TO_BAR, "#c62828"], ["p_b", PA_TO_BAR, "#00838f"], ["p_l", PA_TO_BAR, "#5d4037"]], flat: 5 },
   { label: "α [mm]", series: [["alpha", M_TO_MM, "#455a64"]], flat: 0.05 },
 ];
 const NAMES = { x: "x", x_d: "x_d", e: "e", u: "u", p_a: "p_A", p_b: "p_B", p_l: "p_L", alpha: "α" };
 let charts = [], zoomed = false;
+// the tracking requirement [m] the desk's hello names (its one home: hyd_msgs_util); 0 before it
+function bandM() { return hello ? hello.band_m : 0; }
 function makeCharts() {
   const el = $("plot"); el.innerHTML = "";
   const width = el.clientWidth - 10, height = Math.max(120, Math.floor((el.clientHeight - 20) / CHARTS.length) - 40);
   charts = CHARTS.map((c) => {
     const series = [{ label: "t [s]" }, ...c.series.map(([k, , color]) => ({ label: NAMES[k], stroke: color, width: 1 }))];
     if (c.band) for (const sgn of [1, -1])
-      series.push({ label: sgn > 0 ? "+0.1 mm" : "-0.1 mm", stroke: "#e53935", dash: [6, 4], width: 1 });
+      series.push({ label: `${sgn > 0 ? "+" : "-"}${bandM() * M_TO_MM} mm`, stroke: "#e53935", dash: [6, 4], width: 1 });
     // a flat trace gets +-`flat` around it (uPlot's own pads by its magnitude: 250 mm -> 0..500)
     const yRange = (u, lo, hi) => (lo === null ? [-c.flat, c.flat]
       : hi - lo < c.flat / 10 ? [lo - c.flat, hi + c.flat] : uPlot.rangeNum(lo, hi, 0.1, true));
@@ -200,7 +203,7 @@ function makeCharts() {
 }
 function chartData(f, c) {
   const cols = [f.t, ...c.series.map(([k, scale]) => f.traces[k].map((v) => (v === null ? null : v * scale)))];
-  if (c.band) for (const sgn of [1, -1]) cols.push(f.t.map(() => sgn * c.band));
+  if (c.band) for (const sgn of [1, -1]) cols.push(f.t.map(() => sgn * bandM() * M_TO_UM));
   return cols;
 }
 makeCharts();
@@ -248,7 +251,7 @@ setInterval(() => {
   const now = performance.now(), fps = drawn * 1000 / (now - drawnAt);
   $("fps").textContent = fps.toFixed(1);
   $("fps").title = `${drawn ? (drawMs / drawn).toFixed(1) : "–"} ms per frame drawn`;
-  window.deskStats = { fps, drawMs: drawn ? drawMs / drawn : null };
+  window.deskStats = { fps, drawMs: drawn ? drawMs / drawn : null, frameBytes };
   drawn = 0; drawMs = 0; drawnAt = now;
   send({ op: "stats", fps });
 }, 2000);
