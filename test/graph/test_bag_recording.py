@@ -239,6 +239,7 @@ def test_relay_identification_offline_from_the_bag_gives_the_online_result(ros, 
                                        "positions": [0.25, 0.27]})
         session = RigSession("bag_relay_session")
         session.wait_for_nodes(["plant_sim", "selector", "relay_identification"])
+        session.wait_until_the_selector_hears("relay_identification")   # before mode 1
         session.wait_for_recorder([contract.SAMPLE_BATCH.name, contract.CONTROL_COMMAND_BATCH.name,
                                    contract.IDENTIFICATION_PROGRESS.name])
         session.prepare_rig(LOAD_PRESSURE)

@@ -50,6 +50,7 @@ def rig(ros, tmp_path_factory):
     session = RigSession("identification_session")
     try:
         session.wait_for_nodes(["plant_sim", "selector", ident.NODE_NAME])
+        session.wait_until_the_selector_hears(ident.NODE_NAME)   # before mode 1 (its docstring)
         session.prepare_rig(LOAD_PRESSURE)
         yield group, session, out
     finally:

@@ -153,9 +153,7 @@ class RigSession(GraphClient):
         # change under load, in the middle of the next run). Wait until its count of controller
         # commands grows from its latest report on (a controller that stopped before this one
         # started adds nothing to it any more).
-        self.spin_until(lambda: self._heard is not None, timeout, "a selector report")
-        mark = self._heard
-        self.spin_until(lambda: self._heard > mark, timeout, f"the selector to hear {self.controller}")
+        self.wait_until_the_selector_hears(self.controller, timeout)
         # likewise the controller and the reference node: a controller that has not discovered
         # the reference node's publisher answers 0 V for want of points (seen: a PID controller
         # and a reference node started together faulted on the first 150 samples of the run)
@@ -163,6 +161,16 @@ class RigSession(GraphClient):
                         lambda: f"{self.controller} answering with references (no fault in its "
                                 f"report; its last: {self.rec.controller.get('fault')!r}, "
                                 f"{self.rec.controller.get('faults')} faults)")
+
+    def wait_until_the_selector_hears(self, node: str, timeout: float = 60.0) -> None:
+        """Until the selector's count of controller commands grows from its latest report on:
+        it has discovered the publisher of `node` (the node that answers the samples) and hears
+        it. Up is not connected: selected into mode 1 before that, the selector forwards nothing
+        and its watchdog trips (seen in CI: a lockstep identification sweep tripped the 3 s
+        wall-clock watchdog with no answer ever heard -- "last answer for the sample of none")."""
+        self.spin_until(lambda: self._heard is not None, timeout, "a selector report")
+        mark = self._heard
+        self.spin_until(lambda: self._heard > mark, timeout, f"the selector to hear {node}")
 
     def wait_for_nodes(self, nodes: Sequence[str], timeout: float = 60.0) -> None:
         """Until these nodes' parameter services answer, and the selector's safety state is in."""

@@ -81,6 +81,7 @@ def _identify(group: ProcessGroup, lockstep: bool, out: Path) -> dict:
     try:
         session.wait_for_nodes([contract.SIMULATOR_NODE, contract.SELECTOR_NODE,
                                 contract.IDENTIFICATION_NODE])
+        session.wait_until_the_selector_hears(contract.IDENTIFICATION_NODE)   # before mode 1
         session.prepare_rig(LOAD_PRESSURE)
         result = run_identification(
             session, progress=lambda text: print(f"baseline job: identification: {text}", flush=True))
