@@ -27,13 +27,9 @@ import rclpy
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # test/support
 from support import browser, desk_watch  # noqa: E402
 
-from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE, REQUIREMENT  # noqa: E402
-from hyd_backstepping.experiments.session import RigSession  # noqa: E402
-from hyd_backstepping.graph.spec import graph_nodes  # noqa: E402
-from hyd_backstepping.graph.start import start_node  # noqa: E402
+from hyd_backstepping.experiments.acceptance import REQUIREMENT  # noqa: E402
 from hyd_backstepping.reference.trajectories import load_trajectory_file  # noqa: E402
 from hyd_msgs_util.config_files import config_path, load_yaml  # noqa: E402
-from hyd_msgs_util.launcher import ProcessGroup  # noqa: E402
 from hyd_msgs_util.stop_causes import StopCause  # noqa: E402
 
 
@@ -67,77 +63,67 @@ def main() -> int:
     traj = load_trajectory_file(config_path("trajectories.yaml"))
 
     rclpy.init()
-    group = ProcessGroup(env=dict(os.environ), echo=None)
-    procs = {s.executable: start_node(group, s)
-             for s in graph_nodes(lockstep=False, desk_params={"desk.port": 0})}
-    session = RigSession("bench_desk")
-    watcher = page = None
     try:
-        url = browser.desk_url(procs["control_desk"].output)
-        assert url, procs["control_desk"].output()[-2000:]
-        session.wait_for_graph()
-        session.prepare_rig(LOAD_PRESSURE)
-        watcher = desk_watch.Watcher()
-        page = browser.Browser(url)
-        page.wait_for(lambda: page.text("safety-state") == "mode 1", 30, "mode 1")
-        print(f"bench_desk: graph in real time + desk + 1 headless chromium ({url})", flush=True)
-
-        # the tracking runs, with the page following them; the desk's CPU meanwhile
-        desk_pid = procs["control_desk"].proc.pid
-        cpu0, wall0 = cpu_seconds(desk_pid), time.monotonic()
-        fps = []
-        worst = 0.0
-        for i, name in enumerate(names):
-            shot = None
-            if opts.screenshot and i == 0:
-                # the page mid-run, taken beside the session (which spins this thread meanwhile)
-                shot = threading.Timer(min(traj[name].duration * 0.7, 12.0),
-                                       page.driver.save_screenshot, (opts.screenshot,))
-                shot.start()
-            run = session.run_trajectory(traj[name], reset=[StopCause.REQUEST])
-            if shot is not None:
-                shot.join()
-                print(f"  screenshot: {opts.screenshot}", flush=True)
-            fps.append(page.js("return window.deskStats") or {})
-            worst = max(worst, run.max_error)
-            print(f"  {name}: max |e| {run.max_error * 1e6:.1f} um with the desk open", flush=True)
-        share = (cpu_seconds(desk_pid) - cpu0) / (time.monotonic() - wall0)
-        drawn = [f["fps"] for f in fps if f.get("fps")]
-        per = [f["drawMs"] for f in fps if f.get("drawMs")]
-
-        latch = []
-        for how in ["click", "key"] * max(1, clicks // 2) if clicks > 1 else ["click"]:
-            session.ensure_running(reset=[StopCause.REQUEST])
-            page.wait_for(lambda: page.text("safety-state") == "mode 1", 10, "mode 1")
-            latch.append(desk_watch.latch_latency(page, watcher, procs["selector"].output,
-                                                  procs["control_desk"].output, how))
-            page.wait_for(lambda: page.text("safety-state") == "ALL-STOP LATCHED", 10, "latch")
-
-        dead = {}
-        for how, sig in (("killed", signal.SIGKILL), ("frozen", signal.SIGSTOP)):
-            session.ensure_running(reset=[StopCause.REQUEST])
-            dead[how] = desk_watch.second_browser_gone_while_jogging(
-                page, url, watcher, sig, lambda: session.ensure_running(reset=[StopCause.REQUEST]))
-
-        print(f"click -> latched state: {stats([a for a, _ in latch])} over {len(latch)} (target "
-              f"<= 100 ms); of it the desk -> latch: {stats([b for _, b in latch])}")
-        print(f"browser gone while jogging -> manual 0 V: killed {dead['killed'] * 1e3:.0f} ms, "
-              f"frozen {dead['frozen'] * 1e3:.0f} ms (target <= 200 ms)")
-        if drawn:
-            print(f"plots drawn: {min(drawn):.1f}..{max(drawn):.1f} frames/s, "
-                  f"{sum(per) / max(len(per), 1):.1f} ms per frame (target >= 20 frames/s)")
-        print(f"desk CPU share: {share * 100:.1f} % of a core (1 browser, loop at 1 kHz)")
-        print(f"tracking with the desk open: max |e| {worst * 1e6:.1f} um over {len(names)} "
-              f"trajectories (requirement {REQUIREMENT * 1e6:.0f} um)")
-        return 0
+        with desk_watch.desk_rig("bench_desk", page_timeout=30.0) as rig:
+            return measure(rig, opts, names, traj, clicks)
     finally:
-        if page is not None:
-            page.close()
-        if watcher is not None:
-            watcher.close()
-        session.close()
-        group.stop_all()
         rclpy.try_shutdown()
+
+
+def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks: int) -> int:
+    """The figures on a running DeskRig, printed; 0."""
+    procs, session, watcher, page, url = rig.procs, rig.session, rig.watcher, rig.page, rig.url
+    page.wait_for(lambda: page.text("safety-state") == "mode 1", 30, "mode 1")
+    print(f"bench_desk: graph in real time + desk + 1 headless chromium ({url})", flush=True)
+
+    # the tracking runs, with the page following them; the desk's CPU meanwhile
+    desk_pid = procs["control_desk"].proc.pid
+    cpu0, wall0 = cpu_seconds(desk_pid), time.monotonic()
+    fps = []
+    worst = 0.0
+    for i, name in enumerate(names):
+        shot = None
+        if opts.screenshot and i == 0:
+            # the page mid-run, taken beside the session (which spins this thread meanwhile)
+            shot = threading.Timer(min(traj[name].duration * 0.7, 12.0),
+                                   page.driver.save_screenshot, (opts.screenshot,))
+            shot.start()
+        run = session.run_trajectory(traj[name], reset=[StopCause.REQUEST])
+        if shot is not None:
+            shot.join()
+            print(f"  screenshot: {opts.screenshot}", flush=True)
+        fps.append(page.js("return window.deskStats") or {})
+        worst = max(worst, run.max_error)
+        print(f"  {name}: max |e| {run.max_error * 1e6:.1f} um with the desk open", flush=True)
+    share = (cpu_seconds(desk_pid) - cpu0) / (time.monotonic() - wall0)
+    drawn = [f["fps"] for f in fps if f.get("fps")]
+    per = [f["drawMs"] for f in fps if f.get("drawMs")]
+
+    latch = []
+    for how in ["click", "key"] * max(1, clicks // 2) if clicks > 1 else ["click"]:
+        session.ensure_running(reset=[StopCause.REQUEST])
+        page.wait_for(lambda: page.text("safety-state") == "mode 1", 10, "mode 1")
+        latch.append(desk_watch.latch_latency(page, watcher, procs["selector"].output,
+                                              procs["control_desk"].output, how))
+        page.wait_for(lambda: page.text("safety-state") == "ALL-STOP LATCHED", 10, "latch")
+
+    dead = {}
+    for how, sig in (("killed", signal.SIGKILL), ("frozen", signal.SIGSTOP)):
+        session.ensure_running(reset=[StopCause.REQUEST])
+        dead[how] = desk_watch.second_browser_gone_while_jogging(
+            page, url, watcher, sig, lambda: session.ensure_running(reset=[StopCause.REQUEST]))
+
+    print(f"click -> latched state: {stats([a for a, _ in latch])} over {len(latch)} (target "
+          f"<= 100 ms); of it the desk -> latch: {stats([b for _, b in latch])}")
+    print(f"browser gone while jogging -> manual 0 V: killed {dead['killed'] * 1e3:.0f} ms, "
+          f"frozen {dead['frozen'] * 1e3:.0f} ms (target <= 200 ms)")
+    if drawn:
+        print(f"plots drawn: {min(drawn):.1f}..{max(drawn):.1f} frames/s, "
+              f"{sum(per) / max(len(per), 1):.1f} ms per frame (target >= 20 frames/s)")
+    print(f"desk CPU share: {share * 100:.1f} % of a core (1 browser, loop at 1 kHz)")
+    print(f"tracking with the desk open: max |e| {worst * 1e6:.1f} um over {len(names)} "
+          f"trajectories (requirement {REQUIREMENT * 1e6:.0f} um)")
+    return 0
 
 
 if __name__ == "__main__":

@@ -8,7 +8,6 @@ direction, a give-back that is not bumpless is refused with the selector's reaso
 killed or frozen while a jog is held brings the manual command to 0 V within 0.2 s, a refused
 gain shows the controller's reason and an accepted one reaches it, two pages see one state and a
 reloaded page nothing stale. The figures are printed (pytest -s)."""
-import os
 import signal
 import time
 
@@ -16,16 +15,10 @@ import pytest
 from selenium.webdriver.common.action_chains import ActionChains
 
 from support import browser, desk_watch
-from support.desk_watch import Watcher
 from support.isolation import node_echo
 
-from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE, REQUIREMENT
-from hyd_backstepping.experiments.session import RigSession
-from hyd_backstepping.graph.spec import graph_nodes
-from hyd_backstepping.graph.start import start_node
-from hyd_io_bridge.desk.desk_node import NODE_NAME as DESK_NODE
+from hyd_backstepping.experiments.acceptance import REQUIREMENT
 from hyd_msgs_util import contract
-from hyd_msgs_util.launcher import ProcessGroup
 
 LATCH_LIMIT_S = 0.1        # issue 14: click -> latched state message
 DEAD_MAN_LIMIT_S = 0.2     # issue 14: browser gone -> manual command 0 V
@@ -36,32 +29,8 @@ JOG_V = 3.0
 def desk(ros):
     problem = browser.missing()
     assert not problem, problem
-    group = ProcessGroup(env=dict(os.environ), echo=node_echo())
-    specs = graph_nodes(lockstep=False, desk_params={"desk.port": 0})
-    procs = {s.executable: start_node(group, s) for s in specs}
-    session = RigSession("desk_session")
-    watcher = page = None
-    try:
-        url = browser.desk_url(procs["control_desk"].output)
-        assert url, "the desk logged no URL:\n" + procs["control_desk"].output()[-2000:]
-        session.wait_for_graph()
-        session.prepare_rig(LOAD_PRESSURE)     # 50 bar load, mode 1
-        watcher = Watcher()
-        page = browser.Browser(url)
-        try:
-            page.wait_for(lambda: page.text("safety-state").startswith("mode"), 20,
-                          "the selector's state")
-        except AssertionError as exc:   # what the page shows instead, and the selector's own
-            raise AssertionError(f"{exc}: the page shows {page.text('safety-state')!r} "
-                                 f"({page.text('conn')}); the selector: {session.safety}") from exc
-        yield group, session, watcher, page, url, procs["control_desk"]
-    finally:
-        if page is not None:
-            page.close()
-        if watcher is not None:
-            watcher.close()
-        session.close()
-        group.stop_all()
+    with desk_watch.desk_rig("desk_session", node_echo()) as r:
+        yield r.group, r.session, r.watcher, r.page, r.url, r.procs["control_desk"]
 
 
 def number(text: str) -> float:

@@ -3,8 +3,11 @@ selector's state, the manual command and the samples, each stamped as it arrives
 latencies issue 14 names (click -> latched state, browser gone -> manual 0 V)."""
 from __future__ import annotations
 
+import contextlib
+import os
 import threading
 import time
+from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.executors import SingleThreadedExecutor
@@ -13,9 +16,59 @@ from selenium.webdriver.common.action_chains import ActionChains
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE
+from hyd_backstepping.experiments.session import RigSession
+from hyd_backstepping.graph.spec import graph_nodes
+from hyd_backstepping.graph.start import start_node
 from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util.launcher import NodeProcess, ProcessGroup
 
+from . import browser
 from .rig_testing import every_message
+
+
+@dataclass
+class DeskRig:
+    """The simulated graph in real time with the control desk, a session on it (50 bar, mode 1),
+    a Watcher and one browser showing the desk page."""
+    group: ProcessGroup
+    procs: dict[str, NodeProcess]     # by executable
+    session: RigSession
+    watcher: "Watcher"
+    page: "browser.Browser"
+    url: str
+
+
+@contextlib.contextmanager
+def desk_rig(session_name: str, echo=None, page_timeout: float = 20.0):
+    """A DeskRig, up once the page shows the selector's mode (within `page_timeout` [s]);
+    everything stopped afterwards."""
+    group = ProcessGroup(env=dict(os.environ), echo=echo)
+    procs = {s.executable: start_node(group, s)
+             for s in graph_nodes(lockstep=False, desk_params={"desk.port": 0})}
+    session = RigSession(session_name)
+    watcher = page = None
+    try:
+        url = browser.desk_url(procs["control_desk"].output)
+        assert url, "the desk logged no URL:\n" + procs["control_desk"].output()[-2000:]
+        session.wait_for_graph()
+        session.prepare_rig(LOAD_PRESSURE)     # 50 bar load, mode 1
+        watcher = Watcher()
+        page = browser.Browser(url)
+        try:
+            page.wait_for(lambda: page.text("safety-state").startswith("mode"), page_timeout,
+                          "the selector's state")
+        except AssertionError as exc:   # what the page shows instead, and the selector's own
+            raise AssertionError(f"{exc}: the page shows {page.text('safety-state')!r} "
+                                 f"({page.text('conn')}); the selector: {session.safety}") from exc
+        yield DeskRig(group, procs, session, watcher, page, url)
+    finally:
+        if page is not None:
+            page.close()
+        if watcher is not None:
+            watcher.close()
+        session.close()
+        group.stop_all()
 
 
 class Watcher:

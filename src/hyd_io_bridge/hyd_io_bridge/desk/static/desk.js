@@ -28,7 +28,11 @@ function connect() {
                       send({ op: "window", s: Number($("window").value) }); };
   ws.onclose = () => { $("conn").textContent = "disconnected: reconnecting"; $("conn").className = "bad";
                        stopJog(); setTimeout(connect, 1000); };
-  ws.onmessage = (ev) => { if (ev.data.startsWith('{"t_end"')) frameBytes = ev.data.length; handle(JSON.parse(ev.data)); };
+  ws.onmessage = (ev) => {
+    const m = JSON.parse(ev.data);
+    if (m.type === "frame") frameBytes = ev.data.length;   // what a frame costs on the wire
+    handle(m);
+  };
 }
 
 function handle(m) {
