@@ -51,7 +51,8 @@ def test_frame_holds_the_window_the_error_and_the_run_max():
     feed(w, 0, 20_000)
     f = w.frame()
     assert len(f["t"]) == 400 and all(len(v) == 400 for v in f["traces"].values())
-    assert f["t"][0] == pytest.approx(19.999 - 5.0) and f["t"][-1] < 19.999
+    dt = 5.0 / 200     # the buckets lie on a grid of the sample clock; the last holds the newest
+    assert abs(f["t"][0] - (19.999 - 5.0)) < dt and 19.999 - dt < f["t"][-1] < 19.999
     e = np.array([v for v in f["traces"]["e"] if v is not None])
     assert len(e) >= 398 and np.allclose(e, -20e-6, atol=1e-9)
     assert f["run"]["max_abs_e"] == pytest.approx(20e-6, abs=1e-9)
@@ -64,6 +65,26 @@ def test_frame_holds_the_window_the_error_and_the_run_max():
     assert len(text) < 50_000, len(text)
     x = [v for v in f["traces"]["x"] if v is not None]
     assert x and all(round(v, 7) == v for v in x)
+
+
+def test_a_frame_of_kept_buckets_is_the_frame_reduced_anew():
+    """The final buckets a window keeps from frame to frame give what reducing it all again does:
+    over a moving window, after a window change and after the reference restarted."""
+    kept = PlotWindow()
+    feed(kept, 0, 12_000)
+    for step in range(40):          # 40 frames, 20 ms of rows apart, some windows changed
+        feed(kept, 12_000 + 20 * step, 20, x=lambda t: 0.25 + 0.01 * np.sin(7 * t))
+        if step == 25:
+            kept.set_window(7.3)
+        if step == 30:              # a new trajectory: its reference overlaps what is held
+            kept.add_reference([(12_000 + 20 * step) * MS], [0.3])
+        f = kept.frame()
+        anew = PlotWindow()
+        for stream in ("samples", "reference", "command"):
+            t, v = getattr(kept, stream).since(0)
+            getattr(anew, stream).add(list(t), v)
+        anew.origin_ns, anew.window_s = kept.origin_ns, kept.window_s
+        assert f == anew.frame(), step
 
 
 def test_window_is_clamped_and_nan_refused():

@@ -8,6 +8,12 @@ nothing more. The error e = x - x_d is formed where both have the same stamp (th
 sent ahead of the samples it is for). A frame is each trace reduced to at most `buckets` min/max
 pairs over the selected window, which keeps every peak a 1 kHz signal has while a browser draws a
 few hundred points per trace at 20+ frames/s.
+
+The buckets lie on a grid of the sample clock (bucket k holds stamps k*dt .. (k+1)*dt), so a
+bucket older than FINAL_AFTER_NS is the same in every frame: it is reduced once and kept, and a
+frame reduces only the last half second. Reducing the whole window every frame cost 7-9 ms of
+the desk's web thread for 10 s and 35 ms for 60 s (60 % of a core at 20 frames/s, on the two
+cores the 1 kHz loop shares).
 """
 from __future__ import annotations
 
@@ -16,6 +22,8 @@ from dataclasses import dataclass
 from typing import Iterable, Optional, Sequence
 
 import numpy as np
+
+from .buckets import bucket_min_max, bucket_times
 
 WINDOW_MIN_S = 5.0
 WINDOW_MAX_S = 60.0
@@ -80,35 +88,6 @@ class Stream:
         return self.t[k:end].copy(), self.v[k:end].copy()
 
 
-def bucket_min_max(t: np.ndarray, y: np.ndarray, t0: int, dt: float, buckets: int) -> np.ndarray:
-    """Each of `buckets` time buckets of width `dt` [ns] from `t0`: its minimum and maximum in
-    time order, as 2 * `buckets` values (NaN for a bucket without a finite value); `y` one trace
-    (n,) or several on the same stamps (n, m) -> (2 * buckets, m). Every trace of a frame is
-    reduced onto the same buckets, so all share one time axis (bucket_times) and no peak of a
-    1 kHz signal is lost however few points the browser draws."""
-    y = np.asarray(y, dtype=float)
-    one = y.ndim == 1
-    y = y.reshape(len(y), -1)
-    out = np.full((2 * buckets, y.shape[1]), np.nan)
-    if len(y):
-        k = np.clip(((t - t0) // dt).astype(np.int64), 0, buckets - 1)
-        starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
-        lengths = np.diff(np.r_[starts, len(y)])
-        # fmin/fmax: a NaN (a channel not measured) is passed over, an all-NaN bucket stays NaN
-        lo, hi = np.fmin.reduceat(y, starts, axis=0), np.fmax.reduceat(y, starts, axis=0)
-        n = len(y)
-        idx = np.arange(n)[:, None]
-        first_lo = np.minimum.reduceat(np.where(y == np.repeat(lo, lengths, axis=0), idx, n),
-                                       starts, axis=0)
-        first_hi = np.minimum.reduceat(np.where(y == np.repeat(hi, lengths, axis=0), idx, n),
-                                       starts, axis=0)
-        lo_first = first_lo <= first_hi
-        bucket = k[starts]
-        out[2 * bucket] = np.where(lo_first, lo, hi)
-        out[2 * bucket + 1] = np.where(lo_first, hi, lo)
-    return out[:, 0] if one else out
-
-
 JSON_DECIMALS = {"x": 7, "x_d": 7, "e": 8, "alpha": 7, "u": 4, "p_a": 0, "p_b": 0, "p_l": 0}
 """Decimals of its SI unit each trace keeps on its way to the page: 0.1 um of a position (the
 encoder's step is 1 um), 10 nm of the error, 0.1 mV of u, 1 Pa of a pressure (the ADC's step
@@ -116,15 +95,13 @@ is ~1 kPa). Finer is noise the page cannot show, and it costs 20 times a second:
 encodes every frame, the page parses it (a pressure at 1e-9 Pa took 17 characters, at 1 Pa 9)."""
 
 
-def _plain(v: np.ndarray, decimals: int) -> list:
-    """A trace for JSON: rounded to `decimals` of its unit, NaN as None (an empty bucket: a gap)."""
-    return [None if x != x else x for x in np.round(v, decimals).tolist()]   # x != x: NaN
-
-
-def bucket_times(t0: int, dt: float, buckets: int) -> np.ndarray:
-    """The shared time axis of bucket_min_max [ns]: each bucket's start and middle."""
-    starts = t0 + dt * np.arange(buckets)
-    return np.column_stack([starts, starts + dt / 2]).ravel()
+FRAME_TRACES = SAMPLE_TRACES + ("x_d", "e", "u")
+"""A frame's traces, in the order of the reduced columns."""
+FINAL_AFTER_NS = 500_000_000
+"""A bucket that ended this long before the newest sample is final (reduced once, kept): the
+reference comes ahead of the samples and the commands within a batch of them [ns]."""
+CACHED_WINDOWS = 3
+"""Bucket widths whose final buckets are kept (pages showing different windows)."""
 
 
 @dataclass
@@ -152,6 +129,8 @@ class PlotWindow:
         self.run = RunError()
         self.tracking = False       # a trajectory runs: its samples count into `run`
         self.origin_ns: Optional[int] = None   # the plots' t = 0: the first stamp since a clear
+        # bucket width [ns] -> {bucket index: its (2, len(FRAME_TRACES)) min/max, rounded}
+        self._final: dict[int, dict[int, np.ndarray]] = {}
 
     def set_window(self, seconds: float) -> float:
         """The window shown [s], clamped to WINDOW_MIN_S..WINDOW_MAX_S; ValueError if not finite."""
@@ -165,6 +144,7 @@ class PlotWindow:
         for s in (self.samples, self.reference, self.command):
             s.clear()
         self.origin_ns = None
+        self._final.clear()
 
     def _restarted(self, stream: Stream, first: int) -> bool:
         newest = stream.newest
@@ -192,6 +172,7 @@ class PlotWindow:
             t, v = self.reference.since(0)
             keep = t < stamps[0]
             self.reference.clear()
+            self._final.clear()          # the error of buckets already final changes
             self.reference.add(list(t[keep]), v[keep])
         self.reference.add(stamps, np.asarray(x_d, dtype=float).reshape(-1, 1))
 
@@ -199,6 +180,7 @@ class PlotWindow:
         stamps = list(stamps)
         if stamps and self._restarted(self.command, stamps[0]):
             self.command.clear()
+            self._final.clear()
         self.command.add(stamps, np.asarray(u, dtype=float).reshape(-1, 1))
 
     def _count_error(self, stamps: np.ndarray, x: np.ndarray) -> None:
@@ -224,37 +206,61 @@ class PlotWindow:
         hit = t_ref[k] == t
         return t[hit], x[hit] - x_d[k[hit], 0]
 
+    def _reduce(self, t0: int, dt: int, n: int) -> np.ndarray:
+        """Buckets t0 + i*dt (i < n) of every trace: (n, 2, len(FRAME_TRACES)), each column
+        rounded to its JSON_DECIMALS, NaN where a bucket is empty."""
+        ts, vs = self.samples.since(t0)
+        out = np.empty((2 * n, len(FRAME_TRACES)))
+        k = len(SAMPLE_TRACES)
+        out[:, :k] = bucket_min_max(ts, vs[:, :k], t0, dt, n)
+        tr, xr = self.reference.since(t0)
+        out[:, k] = bucket_min_max(tr, xr[:, 0], t0, dt, n)
+        te, e = self.error(ts, vs[:, 0])
+        out[:, k + 1] = bucket_min_max(te, e, t0, dt, n)
+        tu, u = self.command.since(t0)
+        out[:, k + 2] = bucket_min_max(tu, u[:, 0], t0, dt, n)
+        for j, name in enumerate(FRAME_TRACES):
+            out[:, j] = np.round(out[:, j], JSON_DECIMALS[name])
+        return out.reshape(n, 2, len(FRAME_TRACES))
+
+    def _final_buckets(self, dt: int) -> dict[int, np.ndarray]:
+        if dt not in self._final and len(self._final) >= CACHED_WINDOWS:
+            del self._final[next(iter(self._final))]       # the width used longest ago
+        return self._final.setdefault(dt, {})
+
     def frame(self) -> dict:
-        """The window decimated onto `buckets` time buckets (bucket_min_max): one time axis `t`
-        [s since origin_ns] shared by every trace (SI units, None where a bucket is empty), the
-        newest sample's values, the window's end and the run's max |e|."""
+        """The window decimated onto `buckets` time buckets (bucket_min_max) of the grid in the
+        module docstring, the last one holding the newest sample: one time axis `t` [s since
+        origin_ns] shared by every trace (SI units, None where a bucket is empty), the newest
+        sample's values, the window's end and the run's max |e|."""
         end = self.samples.newest
         if end is None:
             end = max((s.newest for s in (self.reference, self.command) if s.newest is not None),
                       default=0)
-        span = int(self.window_s * NS_PER_S)
-        t0 = end - span
-        dt = span / self.buckets
+        dt = max(1, int(self.window_s * NS_PER_S) // self.buckets)
+        k_last = end // dt
+        k_first = k_last - self.buckets + 1
+        final = self._final_buckets(dt)
+        k_final = (end - FINAL_AFTER_NS) // dt       # buckets before this one are final
+        k_new = k_first                              # the first bucket to reduce now
+        while k_new < k_final and k_new in final:
+            k_new += 1
+        fresh = self._reduce(k_new * dt, dt, k_last - k_new + 1)
+        for k in range(k_new, min(k_final, k_last + 1)):
+            final[k] = fresh[k - k_new]
+        for k in [k for k in final if k < k_first]:
+            del final[k]
+        rows = np.concatenate([np.array([final[k] for k in range(k_first, k_new)]).reshape(
+            -1, 2, len(FRAME_TRACES)), fresh]).reshape(2 * self.buckets, len(FRAME_TRACES))
+        traces = {name: [None if x != x else x for x in rows[:, j].tolist()]   # x != x: NaN
+                  for j, name in enumerate(FRAME_TRACES)}
         origin = self.origin_ns if self.origin_ns is not None else 0
-        traces: dict[str, list] = {}
-
-        def put(name: str, t: np.ndarray, y: np.ndarray) -> None:
-            traces[name] = _plain(bucket_min_max(t, y, t0, dt, self.buckets), JSON_DECIMALS[name])
-
-        ts, vs = self.samples.since(t0)
-        reduced = bucket_min_max(ts, vs[:, :len(SAMPLE_TRACES)], t0, dt, self.buckets)
-        for i, name in enumerate(SAMPLE_TRACES):
-            traces[name] = _plain(reduced[:, i], JSON_DECIMALS[name])
-        tr, xr = self.reference.since(t0)
-        put("x_d", tr, xr[:, 0])
-        te, e = self.error(ts, vs[:, 0])
-        put("e", te, e)
-        tu, u = self.command.since(t0)
-        put("u", tu, u[:, 0])
         last = None
-        if len(ts):
-            last = dict(zip(SAMPLE_FIELDS, (float(v) if np.isfinite(v) else None for v in vs[-1])))
-        t_axis = np.round((bucket_times(t0, dt, self.buckets) - origin) * 1e-9, 5).tolist()
+        if self.samples.count:
+            newest = self.samples.v[(self.samples.count - 1) % self.samples.capacity]
+            last = dict(zip(SAMPLE_FIELDS, (float(v) if np.isfinite(v) else None for v in newest)))
+        t_axis = np.round((bucket_times(k_first * dt, dt, self.buckets) - origin) * 1e-9,
+                          5).tolist()
         return {"t_end": (end - origin) * 1e-9, "window_s": self.window_s, "t": t_axis,
                 "traces": traces, "last": last,
                 "run": {"trajectory": self.run.trajectory, "max_abs_e": self.run.max_abs,
