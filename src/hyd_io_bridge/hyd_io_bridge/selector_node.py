@@ -296,6 +296,10 @@ class SelectorNode(Node):
         self.pub_state.publish(self._state_status())
 
     def _publish_diagnostics(self) -> None:
+        # the state again once a second, beside its changes: a subscriber that missed a change
+        # (Fast DDS over shared memory has lost samples to a reader after another process was
+        # SIGKILLed, eProsima/Fast-DDS#5469) is right again within a second, not at the next one
+        self._publish_state()
         st = self._state_status()
         lat = sorted(self._stop_latency_ns)
         st.values += [KeyValue(key=k, value=str(v)) for k, v in self._counts.items()]

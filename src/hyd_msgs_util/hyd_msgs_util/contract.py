@@ -128,7 +128,7 @@ ALL_STOP_REQUEST = Topic("/hyd/safety/all_stop_request", "std_msgs/msg/String", 
 SAFETY_STATE = Topic("/hyd/safety/state", "diagnostic_msgs/msg/DiagnosticStatus", LATCHED_QOS,
                      "level ERROR while an all-stop is latched; message = its cause; values: stopped, "
                      "cause, cause_code (stop_causes.StopCause: match this, not the text), mode, "
-                     "manual, returning", "selector")
+                     "manual, returning; sent on every change and once a second", "selector")
 
 IDENTIFICATION_PROGRESS = Topic("/hyd/identification/progress", "std_msgs/msg/String", LATCHED_QOS,
                                 "data: 'position i of N (x mm): move|rest|relay, k cycles', "

@@ -96,6 +96,7 @@ class ControlDeskNode(Node):
         self.dead_man = DeadMan(hold_timeout_s=v["desk.hold_timeout_s"])
         self.table = default_mode_table()
         self.safety: dict[str, Any] = {"heard": False}
+        self.safety_heard_at: Optional[float] = None    # monotonic [s]; the selector sends 1 Hz
         self.reference_status = ""
         self.ident_progress = ""
         self.ident_result = ""
@@ -191,7 +192,11 @@ class ControlDeskNode(Node):
     # ------------------------------------------------------------------ states
     def _on_safety(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
+        # the state the pages are shown, in the desk's log (the selector sends it on a change)
+        self.log.info(f"selector state: mode {values.get('mode')}, stopped {values.get('stopped')}"
+                      f", manual {values.get('manual')}: {msg.message}")
         self.manual_on = values.get("manual") == "True"
+        self.safety_heard_at = time.monotonic()
         self.safety = {"heard": True, "level": int.from_bytes(msg.level, "little")
                        if isinstance(msg.level, bytes) else int(msg.level),
                        "message": msg.message, **values}
@@ -257,7 +262,13 @@ class ControlDeskNode(Node):
     def frame(self, window_s: float) -> dict:
         with self.feed.lock:
             self.feed.window.window_s = window_s
-            return self.feed.window.frame()
+            frame = self.feed.window.frame()
+        heard = self.safety_heard_at
+        frame["state_age_s"] = None if heard is None else round(time.monotonic() - heard, 2)
+        return frame
+
+    def jogging(self) -> bool:
+        return self.dead_man.holder is not None
 
     def window_csv(self, window_s: float) -> str:
         with self.feed.lock:

@@ -28,6 +28,12 @@ STATIC = Path(str(resources.files(__package__) / "static"))
 TOKEN_COOKIE = "hyd_desk_token"
 HEARTBEAT_S = 5.0
 """A ping to every page this often [s]; no pong within half of it closes the connection."""
+JOG_FRAME_PERIOD_S = 0.25
+"""Plot frames go to every page at most this often [s] while a page holds the jog: the jog's
+repeats run on the page's main thread, which also draws the plots, and they must come within
+the dead-man's hold timeout (0.12 s). Drawing at its full rate, a headless page beside the 1 kHz
+loop on two cores repeated its 50 ms jog 13-474 ms apart (the desk let go of the jog after
+0.13 s); not drawing, 20-110 ms."""
 
 
 VENDOR_FILES = ("uPlot.iife.min.js", "uPlot.min.css")
@@ -50,15 +56,23 @@ class Hub(Protocol):
     def request(self, page: str, req) -> None: ...             # a checked request
     def disconnected(self, page: str) -> None: ...
     def frame(self, window_s: float) -> dict: ...              # plot data of one window
+    def jogging(self) -> bool: ...                             # a page holds the jog
     def window_csv(self, window_s: float) -> str: ...
 
 
 @dataclass
 class Page:
-    """One open page: its websocket, the plot window it shows, whether a frame is on its way (sent
-    and not yet acknowledged by the page)."""
+    """One open page: its websocket, its outbox, the plot window it shows, whether a frame is on its
+    way (sent and not yet acknowledged by the page).
+
+    Everything to a page goes through its outbox, written by one task in the order it was queued.
+    A page's first messages (the desk's state as of its connection) are queued before anything
+    else can be: sent directly, with an `await` between the snapshot and its send, a state change
+    broadcast in that gap reached the page first and the older snapshot after it -- a fresh page
+    showed ALL-STOP LATCHED with the selector in mode 1, until the next change."""
 
     ws: web.WebSocketResponse
+    outbox: "asyncio.Queue[str]" = field(default_factory=asyncio.Queue)
     window_s: float = 10.0
     sending: bool = False
     frames: int = 0
@@ -187,13 +201,17 @@ class DeskServer:
         # dropped after a missed pong. Not sooner: a page busy drawing answers a ping late, and
         # the 1 s heartbeat tried first (pong within 0.5 s) cut live pages -- their clicks were
         # lost while they reconnected. The jog's dead-man does not wait for this (dead_man.py).
-        ws = web.WebSocketResponse(heartbeat=HEARTBEAT_S)
+        # Uncompressed: the browser offers permessage-deflate, and aiohttp then deflates every
+        # frame of over 4 kB in a thread pool -- CPU on both ends for bytes that stay on this
+        # machine (a frame is ~60 kB; 1.2 MB/s at 20 frames/s is nothing to a LAN either).
+        ws = web.WebSocketResponse(heartbeat=HEARTBEAT_S, compress=False)
         await ws.prepare(request)
         page_id = f"page{next(self._ids)}"
         page = self.pages[page_id] = Page(ws)
+        for msg in self.hub.connected(page_id):      # no await from registration to here
+            page.outbox.put_nowait(json.dumps(msg))
+        writer = asyncio.get_running_loop().create_task(self._write(page))
         try:
-            for msg in self.hub.connected(page_id):
-                await ws.send_str(json.dumps(msg))
             async for msg in ws:
                 if msg.type != WSMsgType.TEXT:
                     continue
@@ -215,39 +233,47 @@ class DeskServer:
                 self.hub.request(page_id, req)
         finally:
             self.pages.pop(page_id, None)
+            writer.cancel()
             self.hub.disconnected(page_id)
         return ws
 
-    def send(self, page_id: str, msg: dict) -> None:
-        """Queue `msg` to one page (any thread)."""
-        self._post(self._send(page_id, json.dumps(msg)))
-
-    def broadcast(self, msg: dict) -> None:
-        """Queue `msg` to every page (any thread)."""
-        text = json.dumps(msg)
-        self._post(self._send_all(text))
-
-    def _post(self, coro) -> None:
-        loop = self._loop
-        if loop is None or loop.is_closed():
-            coro.close()
-            return
-        try:
-            asyncio.run_coroutine_threadsafe(coro, loop)
-        except RuntimeError:
-            coro.close()     # the loop is stopping
-
-    async def _send(self, page_id: str, text: str) -> None:
-        page = self.pages.get(page_id)
-        if page is not None and not page.ws.closed:
+    async def _write(self, page: Page) -> None:
+        """Send a page's outbox in order until its connection closes."""
+        while True:
+            text = await page.outbox.get()
+            if page.ws.closed:
+                return
             try:
                 await page.ws.send_str(text)
             except ConnectionError:
-                pass
+                return
 
-    async def _send_all(self, text: str) -> None:
+    def send(self, page_id: str, msg: dict) -> None:
+        """Queue `msg` to one page (any thread)."""
+        self._post(self._enqueue, page_id, json.dumps(msg))
+
+    def broadcast(self, msg: dict) -> None:
+        """Queue `msg` to every page (any thread)."""
+        self._post(self._enqueue_all, json.dumps(msg))
+
+    def _post(self, fn, *args) -> None:
+        """Run fn(*args) on the server's loop, in the order of the calls."""
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            return
+        try:
+            loop.call_soon_threadsafe(fn, *args)
+        except RuntimeError:
+            pass     # the loop is stopping
+
+    def _enqueue(self, page_id: str, text: str) -> None:
+        page = self.pages.get(page_id)
+        if page is not None and not page.ws.closed:
+            page.outbox.put_nowait(text)
+
+    def _enqueue_all(self, text: str) -> None:
         for page_id in list(self.pages):
-            await self._send(page_id, text)
+            self._enqueue(page_id, text)
 
     async def _frames(self) -> None:
         """Plot frames at the frame rate to every page, one window computed once for all pages
@@ -255,7 +281,7 @@ class DeskServer:
         grows: a slow page gets fewer frames, never old ones)."""
         next_at = time.monotonic()
         while True:
-            next_at += self.frame_period
+            next_at += JOG_FRAME_PERIOD_S if self.hub.jogging() else self.frame_period
             await asyncio.sleep(max(0.0, next_at - time.monotonic()))
             if time.monotonic() - next_at > 1.0:
                 next_at = time.monotonic()     # far behind (machine stalled): do not catch up
@@ -273,16 +299,10 @@ class DeskServer:
                     texts[page.window_s] = json.dumps(frame)
                     self.frame_seconds += time.thread_time() - t0
                     self.frames_built += 1
+                # `sending` stays set until the page acknowledges the frame (frame_ack): one
+                # frame in flight per page. Without it a page that drew slower than the frames
+                # came let them pile up in the socket (MBs on loopback) and every state and
+                # reply waited behind them -- seconds, seen with two headless pages.
                 page.sending = True
-                asyncio.get_running_loop().create_task(self._send_frame(page, texts[page.window_s]))
-
-    async def _send_frame(self, page: Page, text: str) -> None:
-        # `sending` stays set until the page acknowledges the frame (frame_ack): one frame in
-        # flight per page. Without it a page that drew slower than the frames came let them
-        # pile up in the socket (MBs on loopback) and every state and reply waited behind them
-        # -- seconds, seen with two headless pages.
-        try:
-            await page.ws.send_str(text)
-            page.frames += 1
-        except ConnectionError:
-            page.sending = False
+                page.frames += 1
+                page.outbox.put_nowait(texts[page.window_s])

@@ -71,8 +71,11 @@ function setUp(m) {
 }
 
 // ------------------------------------------------------------------ safety
+const stateLog = [];   // the last states shown, with when (for a look into a page that shows one)
 function showState(m) {
   safety = m.safety || {};
+  stateLog.push([Date.now(), safety.heard ? `${safety.mode}/${safety.stopped}/${safety.cause_code}` : "-"]);
+  if (stateLog.length > 20) stateLog.shift();
   if (m.pressure_limit) { limitBar = m.pressure_limit * PA_TO_BAR; $("p-limit").textContent = limitBar.toFixed(0); }
   const heard = safety.heard, stopped = safety.stopped === "True";
   document.body.classList.toggle("latched", stopped);
@@ -226,8 +229,12 @@ function draw() {
   drawMs += performance.now() - t0;
   drawn += 1;
 }
+const STATE_SILENT_S = 3;   // the selector sends its state at least once a second
 function showValues(f) {
   $("rig-time").textContent = f.t_end.toFixed(2);
+  // a selector gone silent: what the page shows of it is old (the desk says how old)
+  const silent = f.state_age_s !== null && f.state_age_s > STATE_SILENT_S;
+  $("state-age").textContent = silent ? `no state from the selector for ${f.state_age_s.toFixed(0)} s` : "";
   const v = f.last; if (!v) return;
   $("val-x").textContent = (v.x * M_TO_MM).toFixed(3);
   $("val-alpha").textContent = (v.alpha * M_TO_MM).toFixed(3);
