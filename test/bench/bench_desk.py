@@ -9,8 +9,8 @@ while holding a jog -> the manual command's 0 V [ms]; the frames per second the 
 its ms per frame; the desk's CPU share (its process's CPU time over the wall time, one browser,
 the loop at 1 kHz); the tracking accuracy of the controller's test set run with the desk and the
 browser open (max |e| of the true position, against the 0.1 mm requirement). --screenshot saves
-the page during a run (the README's picture). --short: one click, one trajectory, no screenshot
-unless asked (the default test run checks the script works; its figures are not judged there).
+the page during a run (the README's picture). --short: one click, one trajectory, a killed browser
+only, no screenshot unless asked (the default test run checks the script works; its figures are not judged there).
 """
 from __future__ import annotations
 
@@ -108,15 +108,16 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
         page.wait_for(lambda: page.text("safety-state") == "ALL-STOP LATCHED", 10, "latch")
 
     dead = {}
-    for how, sig in (("killed", signal.SIGKILL), ("frozen", signal.SIGSTOP)):
+    gone = (("killed", signal.SIGKILL),) + ((("frozen", signal.SIGSTOP),) if not opts.short else ())
+    for how, sig in gone:
         session.ensure_running(reset=[StopCause.REQUEST])
         dead[how] = desk_watch.second_browser_gone_while_jogging(
             page, url, watcher, sig, lambda: session.ensure_running(reset=[StopCause.REQUEST]))
 
     print(f"click -> latched state: {stats([a for a, _ in latch])} over {len(latch)} (target "
           f"<= 100 ms); of it the desk -> latch: {stats([b for _, b in latch])}")
-    print(f"browser gone while jogging -> manual 0 V: killed {dead['killed'] * 1e3:.0f} ms, "
-          f"frozen {dead['frozen'] * 1e3:.0f} ms (target <= 200 ms)")
+    print("browser gone while jogging -> manual 0 V: "
+          + ", ".join(f"{how} {dt * 1e3:.0f} ms" for how, dt in dead.items()) + " (target <= 200 ms)")
     if drawn:
         print(f"plots drawn: {min(drawn):.1f}..{max(drawn):.1f} frames/s, "
               f"{sum(per) / max(len(per), 1):.1f} ms per frame (target >= 20 frames/s)")

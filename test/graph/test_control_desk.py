@@ -73,11 +73,10 @@ def test_page_loads_and_its_values_are_the_topic_s(desk):
 
 def test_mode_buttons_and_two_pages_see_one_state_and_a_reload_nothing_stale(desk):
     group, session, watcher, page, url, desk_proc = desk
+    page.el("mode-2").click()          # idle before a browser starts (desk_watch.desk_rig)
+    watcher.wait(lambda: watcher.state().get("mode") == "2", 2.0, "mode 2 on the selector")
     other = browser.Browser(url)
     try:
-        other.wait_for(lambda: other.text("safety-state") == "mode 1", 20, "mode 1 on the second page")
-        page.el("mode-2").click()
-        watcher.wait(lambda: watcher.state().get("mode") == "2", 2.0, "mode 2 on the selector")
         for name, p in (("first", page), ("second", other)):
             p.wait_for(lambda: p.text("safety-state") == "mode 2", 5,
                        f"mode 2 on the {name} page (its connection: {p.text('conn')})")
@@ -102,7 +101,11 @@ def test_a_trajectory_started_at_the_desk_runs_and_shows_its_max_error(desk):
     page.el("traj-start").click()
     page.wait_for(lambda: ":running:" in page.text("traj-status"), 10, "the run")
     page.wait_for(lambda: ":done:" in page.text("traj-status"), 30, "the end of the run")
-    time.sleep(0.3)
+    # the run's max |e| as the frames after its end show it (rig time past the run's end)
+    done_at = number(page.text("rig-time"))
+    page.wait_for(lambda: number(page.text("rig-time")) > done_at + 0.3, 10,
+                  f"a frame after the run (rig time {page.text('rig-time')} s, stats "
+                  f"{page.js('return window.deskStats')})")
     max_e_um = number(page.text("max-e"))
     print(f"\n  step-5mm from the desk: max |e| {max_e_um:.1f} um (requirement "
           f"{REQUIREMENT * 1e6:.0f} um)")

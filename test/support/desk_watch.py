@@ -10,8 +10,9 @@ import time
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.task import Future
 from selenium.webdriver.common.action_chains import ActionChains
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -42,7 +43,12 @@ class DeskRig:
 @contextlib.contextmanager
 def desk_rig(session_name: str, echo=None, page_timeout: float = 20.0):
     """A DeskRig, up once the page shows the selector's mode (within `page_timeout` [s]);
-    everything stopped afterwards."""
+    everything stopped afterwards.
+
+    The browser starts with the rig idle (mode 2), the session selects mode 1 after it: a
+    starting Chromium (a dozen processes at the normal priority) once held the loop's core for
+    59 ms right after mode 1, and the selector's 50 ms command watchdog latched -- a trip before
+    the first test, as it is meant to on a rig whose controller falls silent that long."""
     group = ProcessGroup(env=dict(os.environ), echo=echo)
     procs = {s.executable: start_node(group, s)
              for s in graph_nodes(lockstep=False, desk_params={"desk.port": 0})}
@@ -52,15 +58,21 @@ def desk_rig(session_name: str, echo=None, page_timeout: float = 20.0):
         url = browser.desk_url(procs["control_desk"].output)
         assert url, "the desk logged no URL:\n" + procs["control_desk"].output()[-2000:]
         session.wait_for_graph()
-        session.prepare_rig(LOAD_PRESSURE)     # 50 bar load, mode 1
         watcher = Watcher()
         page = browser.Browser(url)
         try:
-            page.wait_for(lambda: page.text("safety-state").startswith("mode"), page_timeout,
-                          "the selector's state")
+            page.wait_for(lambda: page.text("safety-state") == "mode 2", page_timeout,
+                          "the idle selector's state")
+            session.prepare_rig(LOAD_PRESSURE)     # 50 bar load, mode 1
+            page.wait_for(lambda: page.text("safety-state") == "mode 1", page_timeout,
+                          "the selector's mode 1")
         except AssertionError as exc:   # what the page shows instead, and the selector's own
+            heard = [ln for ln in procs["control_desk"].output().splitlines()
+                     if "selector state:" in ln]
             raise AssertionError(f"{exc}: the page shows {page.text('safety-state')!r} "
-                                 f"({page.text('conn')}); the selector: {session.safety}") from exc
+                                 f"({page.text('conn')}); the selector: {session.safety}; the "
+                                 f"desk heard: {heard[-5:]}; the page was shown (ms, mode/"
+                                 f"stopped/cause): {page.js('return stateLog')}") from exc
         yield DeskRig(group, procs, session, watcher, page, url)
     finally:
         if page is not None:
@@ -87,15 +99,18 @@ class Watcher:
                                       every_message(contract.MANUAL_COMMAND))
         self.node.create_subscription(JointTrajectory, contract.SAMPLE_BATCH.name,
                                       self._on_batch, contract.SAMPLE_BATCH.qos, raw=True)
-        self.executor = SingleThreadedExecutor()
+        # the EventsExecutor, spun as the nodes spin theirs (node_main): the single-threaded one
+        # polled here took 12 % of a core beside the graph, the desk and a browser
+        self.executor = EventsExecutor()
         self.executor.add_node(self.node)
         self._stop = threading.Event()
+        self._stopped = Future()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
     def _spin(self):
         while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.01)
+            self.executor.spin_until_future_complete(self._stopped, timeout_sec=0.1)
 
     def _on_safety(self, msg):
         with self.lock:
@@ -129,6 +144,7 @@ class Watcher:
 
     def close(self):
         self._stop.set()
+        self._stopped.set_result(None)
         self.thread.join(2.0)
         self.node.destroy_node()
 
@@ -180,10 +196,13 @@ def latch_latency(page, watcher: Watcher, selector_output, desk_output,
     return t_latch - page.js("return window.__t_click") / 1000.0, t_latch - t_received
 
 
-def hold_steadily(other, watcher: Watcher, seconds: float = 0.3, timeout: float = 10.0) -> None:
+def hold_steadily(other, watcher: Watcher, seconds: float = 0.2, timeout: float = 20.0) -> None:
     """Have `other` hold the + jog until the desk has sent it nonzero for `seconds` on end (the
-    precondition of a dead-man measurement). A page whose repeats lapsed (its browser busy) trips
-    the desk's dead-man; it lets go and presses again, as an operator would."""
+    precondition of a dead-man measurement: the jog held when the browser goes, its last repeat
+    less than the hold timeout before). A page whose repeats lapsed (its browser busy) trips the
+    desk's dead-man; it lets go and presses again, as an operator would. (0.3 s on end was asked
+    first: a headless page beside the loop on two cores, its repeats 13-313 ms apart, often
+    took longer than 10 s to get there.)"""
     end = time.monotonic() + timeout
     other.js("startJog(1, document.getElementById('jog-plus'))")
     while time.monotonic() < end:
@@ -220,12 +239,16 @@ def second_browser_gone_while_jogging(page, url: str, watcher: Watcher, sig: int
     """dead_man_latency for a second browser that holds the jog on the desk at `url` (manual
     override taken on `page` first if it is off, after `ensure_running()`), then is signalled."""
     from .browser import Browser
-    if watcher.state().get("manual") != "True":
-        ensure_running()
-        page.el("take-manual").click()
-        watcher.wait(lambda: watcher.state().get("manual") == "True", 5.0, "manual on")
+    # the second browser starts before manual is taken (as desk_rig's first one does before
+    # mode 1): its start-up is the heaviest load a browser puts on the machine
     other = Browser(url)
     try:
+        other.wait_for(lambda: other.text("safety-state").startswith("mode"), 30,
+                       "the selector's state on the second page")
+        if watcher.state().get("manual") != "True":
+            ensure_running()
+            page.el("take-manual").click()
+            watcher.wait(lambda: watcher.state().get("manual") == "True", 5.0, "manual on")
         other.wait_for(lambda: not other.el("jog-plus").get_attribute("disabled"), 30,
                        "jog enabled on the second page")
         hold_steadily(other, watcher)

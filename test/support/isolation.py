@@ -19,10 +19,9 @@ os.environ.pop("HYD_RIG_CONFIG_DIR", None)
 
 FULL_RUN = os.environ.get("HYD_TEST_FULL") == "1"
 """HYD_TEST_FULL=1: the sets the default run leaves out for its time budget run too."""
-DESK_RUN = os.environ.get("HYD_TEST_DESK") == "1"
-"""HYD_TEST_DESK=1: the control desk's browser tests and its benchmark's short mode run too. Out
-of the default run for now: in full fresh-clone runs here they failed on timing (the page's
-tracking error, the dead-man's 0.2 s) where alone they pass (issue 14 is open on it)."""
+DESK_RUN = os.environ.get("HYD_TEST_DESK", "1") != "0"
+"""The control desk's browser tests and its benchmark's short mode run (issue 14: CI runs them);
+HYD_TEST_DESK=0 leaves them out (a machine without a browser the set-up could install)."""
 
 
 def node_echo():
