@@ -69,8 +69,11 @@ def desk_rig(session_name: str, echo=None, page_timeout: float = 20.0):
         except AssertionError as exc:   # what the page shows instead, and the selector's own
             heard = [ln for ln in procs["control_desk"].output().splitlines()
                      if "selector state:" in ln]
+            # the watcher's state, not the session's: the session hears only while it spins,
+            # and here it does not (a page that showed a watchdog trip rightly was once
+            # reported as stale beside the session's older "mode 1")
             raise AssertionError(f"{exc}: the page shows {page.text('safety-state')!r} "
-                                 f"({page.text('conn')}); the selector: {session.safety}; the "
+                                 f"({page.text('conn')}); the selector: {watcher.state()}; the "
                                  f"desk heard: {heard[-5:]}; the page was shown (ms, mode/"
                                  f"stopped/cause): {page.js('return stateLog')}") from exc
         yield DeskRig(group, procs, session, watcher, page, url)
