@@ -191,9 +191,15 @@ def latch_latency(page, watcher: Watcher, selector_output, desk_output,
         ActionChains(page.driver).send_keys(" ").perform()
     watcher.wait(lambda: any(v.get("stopped") == "True" for _, v in watcher.safety[n:]), 2.0,
                  "the latched state")
+    cause = next(v for _, v in watcher.safety[n:] if v.get("stopped") == "True")
+    assert cause.get("cause_code") == "REQUEST", f"the selector latched on its own: {cause}"
     deadline = time.monotonic() + 2.0
-    while len(_latch_times(selector_output())) <= latched_before and time.monotonic() < deadline:
-        time.sleep(0.02)     # the log line travels through the process's pipe
+    # the log lines travel through the processes' pipes: the desk's, too, may come after the
+    # state message (an IndexError here once)
+    while (len(_latch_times(selector_output())) <= latched_before
+           or len(_received_times(desk_output())) <= received_before) \
+            and time.monotonic() < deadline:
+        time.sleep(0.02)
     t_latch = _latch_times(selector_output())[latched_before]
     t_received = _received_times(desk_output())[received_before]
     return t_latch - page.js("return window.__t_click") / 1000.0, t_latch - t_received
