@@ -39,6 +39,21 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+CONTROL_CHAIN = ("selector", "controller")   # the processes config/realtime.yaml pins to CPU -1
+RT_SHARE_LIMIT = 0.95    # /proc/sys/kernel/sched_rt_runtime_us / sched_rt_period_us by default
+
+
+def total_cpu(pids: list[int]) -> float:
+    """CPU time of the processes `pids` still there [s]."""
+    total = 0.0
+    for pid in pids:
+        try:
+            total += cpu_seconds(pid)
+        except OSError:
+            pass
+    return total
+
+
 def stats(values: list[float]) -> str:
     v = sorted(values)
     return (f"median {v[len(v) // 2] * 1e3:.1f} ms, max {v[-1] * 1e3:.1f} ms"
@@ -78,7 +93,10 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
 
     # the tracking runs, with the page following them; the desk's CPU meanwhile
     desk_pid = procs["control_desk"].proc.pid
+    chain = [procs[n].proc.pid for n in CONTROL_CHAIN]
+    chrome = page.processes()
     cpu0, wall0 = cpu_seconds(desk_pid), time.monotonic()
+    chain0, chrome0 = total_cpu(chain), total_cpu(chrome)
     fps = []
     worst = 0.0
     for i, name in enumerate(names):
@@ -95,7 +113,10 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
         fps.append(page.js("return window.deskStats") or {})
         worst = max(worst, run.max_error)
         print(f"  {name}: max |e| {run.max_error * 1e6:.1f} um with the desk open", flush=True)
-    share = (cpu_seconds(desk_pid) - cpu0) / (time.monotonic() - wall0)
+    wall = time.monotonic() - wall0
+    share = (cpu_seconds(desk_pid) - cpu0) / wall
+    chain_share = (total_cpu(chain) - chain0) / wall
+    chrome_share = (total_cpu(chrome) - chrome0) / wall
     drawn = [f["fps"] for f in fps if f.get("fps")]
     per = [f["drawMs"] for f in fps if f.get("drawMs")]
 
@@ -121,7 +142,11 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
     if drawn:
         print(f"plots drawn: {min(drawn):.1f}..{max(drawn):.1f} frames/s, "
               f"{sum(per) / max(len(per), 1):.1f} ms per frame (target >= 20 frames/s)")
-    print(f"desk CPU share: {share * 100:.1f} % of a core (1 browser, loop at 1 kHz)")
+    print(f"desk CPU share: {share * 100:.1f} % of a core (1 browser, loop at 1 kHz); the "
+          f"browser's {chrome_share * 100:.0f} %")
+    print(f"control chain's core ({' + '.join(CONTROL_CHAIN)}, SCHED_FIFO): "
+          f"{chain_share * 100:.0f} % of it over the runs (past {RT_SHARE_LIMIT * 100:.0f} % in "
+          f"any second the kernel stops them ~50 ms: README, Real time)")
     print(f"tracking with the desk open: max |e| {worst * 1e6:.1f} um over {len(names)} "
           f"trajectories (requirement {REQUIREMENT * 1e6:.0f} um)")
     return 0

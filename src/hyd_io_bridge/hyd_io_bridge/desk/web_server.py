@@ -75,8 +75,9 @@ class Page:
     outbox: "asyncio.Queue[str]" = field(default_factory=asyncio.Queue)
     window_s: float = 10.0
     sending: bool = False
+    owed: bool = False        # a frame tick came while `sending`: the frame goes at the ack
     frames: int = 0
-    skipped: int = 0
+    skipped: int = 0          # ticks lost to a page that had not acknowledged two of them
     fps: float = 0.0          # as the page reports it (frames drawn per second)
     opened: float = field(default_factory=time.monotonic)
 
@@ -229,6 +230,9 @@ class DeskServer:
                     continue
                 if req.op == "frame_ack":
                     page.sending = False
+                    if page.owed:      # its tick passed while the last frame was on its way
+                        page.owed = False
+                        self._send_frame(page, {})
                     continue
                 self.hub.request(page_id, req)
         finally:
@@ -288,21 +292,31 @@ class DeskServer:
             if not self.pages:
                 continue
             texts: dict[float, str] = {}
-            for page_id, page in list(self.pages.items()):
-                if page.sending or page.ws.closed:
-                    page.skipped += 1
+            for page in list(self.pages.values()):
+                if page.ws.closed:
                     continue
-                if page.window_s not in texts:
-                    t0 = time.thread_time()
-                    frame = self.hub.frame(page.window_s)
-                    frame["type"] = "frame"
-                    texts[page.window_s] = json.dumps(frame)
-                    self.frame_seconds += time.thread_time() - t0
-                    self.frames_built += 1
-                # `sending` stays set until the page acknowledges the frame (frame_ack): one
-                # frame in flight per page. Without it a page that drew slower than the frames
-                # came let them pile up in the socket (MBs on loopback) and every state and
-                # reply waited behind them -- seconds, seen with two headless pages.
-                page.sending = True
-                page.frames += 1
-                page.outbox.put_nowait(texts[page.window_s])
+                if page.sending:
+                    # sent at the ack instead: a page whose ack came just after its tick drew
+                    # two frames of three (13-18 frames/s at 20/s), not every one
+                    page.skipped += page.owed     # a second tick on one frame: one lost
+                    page.owed = True
+                    continue
+                self._send_frame(page, texts)
+
+    def _send_frame(self, page: Page, texts: dict[float, str]) -> None:
+        """The newest frame of `page`'s window to it; `texts`: frames built in this tick, by
+        window (one window computed once for all pages that show it)."""
+        if page.window_s not in texts:
+            t0 = time.thread_time()
+            frame = self.hub.frame(page.window_s)
+            frame["type"] = "frame"
+            texts[page.window_s] = json.dumps(frame)
+            self.frame_seconds += time.thread_time() - t0
+            self.frames_built += 1
+        # `sending` stays set until the page acknowledges the frame (frame_ack): one frame in
+        # flight per page. Without it a page that drew slower than the frames came let them
+        # pile up in the socket (MBs on loopback) and every state and reply waited behind
+        # them -- seconds, seen with two headless pages.
+        page.sending = True
+        page.frames += 1
+        page.outbox.put_nowait(texts[page.window_s])

@@ -6,7 +6,7 @@ const M_TO_MM = 1e3, M_TO_UM = 1e6, PA_TO_BAR = 1e-5;
 const $ = (id) => document.getElementById(id);
 let ws = null, hello = null, safety = {}, paused = false, jogTimer = null, jogPage = false;
 let pending = null, drawn = 0, drawnAt = performance.now(), lastFrame = null, frameBytes = 0;
-let limitBar = null, drawMs = 0;
+let limitBar = null, drawMs = 0, framesIn = 0;
 
 function send(obj) {
   if (ws && ws.readyState === 1) { ws.send(JSON.stringify(obj)); return true; }
@@ -30,16 +30,29 @@ function connect() {
                        stopJog(); setTimeout(connect, 1000); };
   ws.onmessage = (ev) => {
     const m = JSON.parse(ev.data);
-    if (m.type === "frame") frameBytes = ev.data.length;   // what a frame costs on the wire
+    if (m.type === "frame") {
+      frameBytes = ev.data.length;   // what a frame costs on the wire
+      framesIn += 1;
+      // the desk sends the next frame only after this (one in flight): acknowledged as it
+      // comes, not once drawn -- the page keeps the newest undrawn one only, so none piles up,
+      // and the next frame is not a tick late for every animation frame the page waited for
+      send({ op: "frame_ack" });
+    }
     handle(m);
   };
 }
 
+const DRAW_LATE_MS = 150;
 function handle(m) {
   // drawn at the browser's next animation frame, the newest frame only: a browser that cannot
   // paint every frame (software rendering, a busy CPU) paints fewer instead of falling behind
   // (drawing each as it came saturated a headless page's main thread: clicks waited seconds)
-  if (m.type === "frame") { const idle = pending === null; pending = m; if (idle) requestAnimationFrame(draw); }
+  // -- or after DRAW_LATE_MS if no animation frame came by then: a headless page once had
+  // none for over 10 s while its frames kept coming, and its numbers stood still meanwhile
+  if (m.type === "frame") {
+    const idle = pending === null; pending = m;
+    if (idle) { requestAnimationFrame(draw); setTimeout(draw, DRAW_LATE_MS); }
+  }
   else if (m.type === "state") showState(m);
   else if (m.type === "hello") setUp(m);
   else if (m.type === "reply") {
@@ -222,7 +235,6 @@ function draw() {
   if (!f) return;
   lastFrame = f;
   showValues(f);
-  send({ op: "frame_ack" });     // the desk sends the next frame only now (one in flight)
   if (paused) return;
   const t0 = performance.now();
   drawCharts(f);
@@ -230,24 +242,39 @@ function draw() {
   drawn += 1;
 }
 const STATE_SILENT_S = 3;   // the selector sends its state at least once a second
+// The numbers are written 10 times a second, each only when its text changed: every change of a
+// text is a style, layout and paint pass of the page, and in a browser without a GPU those
+// passes, not the charts, were most of the page's CPU (measured: values at every frame 16 % of a
+// core, the five charts 10 %). Ten a second is as fast as anyone reads a number.
+const VALUES_PERIOD_MS = 100;
+let valuesAt = -Infinity;
+const shownText = new Map();
+function setText(id, text) {
+  if (shownText.get(id) === text) return;
+  shownText.set(id, text); $(id).textContent = text;
+}
 function showValues(f) {
-  $("rig-time").textContent = f.t_end.toFixed(2);
+  const now = performance.now();
+  if (now - valuesAt < VALUES_PERIOD_MS) return;
+  valuesAt = now;
+  setText("rig-time", f.t_end.toFixed(2));
   // a selector gone silent: what the page shows of it is old (the desk says how old)
   const silent = f.state_age_s !== null && f.state_age_s > STATE_SILENT_S;
-  $("state-age").textContent = silent ? `no state from the selector for ${f.state_age_s.toFixed(0)} s` : "";
+  setText("state-age", silent ? `no state from the selector for ${f.state_age_s.toFixed(0)} s` : "");
   const v = f.last; if (!v) return;
-  $("val-x").textContent = (v.x * M_TO_MM).toFixed(3);
-  $("val-alpha").textContent = (v.alpha * M_TO_MM).toFixed(3);
+  setText("val-x", (v.x * M_TO_MM).toFixed(3));
+  setText("val-alpha", (v.alpha * M_TO_MM).toFixed(3));
   for (const k of ["p_a", "p_b", "p_l"]) {
     const bar = v[k] === null ? null : v[k] * PA_TO_BAR;
-    $(`val-${k}`).textContent = bar === null ? "–" : bar.toFixed(1);
+    setText(`val-${k}`, bar === null ? "–" : bar.toFixed(1));
     const frac = bar === null || !limitBar ? 0 : Math.min(1, bar / limitBar);
-    $(`bar-${k}`).style.width = `${(frac * 100).toFixed(1)}%`;
+    // a transform, not a width: the compositor moves it, no layout
+    $(`bar-${k}`).style.transform = `scaleX(${frac.toFixed(3)})`;
     $(`bar-${k}`).classList.toggle("high", frac > 0.9);
   }
   $("end-left").classList.toggle("on", v.end_left > 0.5);
   $("end-right").classList.toggle("on", v.end_right > 0.5);
-  $("max-e").textContent = f.run.samples ? (f.run.max_abs_e * M_TO_UM).toFixed(1) : "–";
+  setText("max-e", f.run.samples ? (f.run.max_abs_e * M_TO_UM).toFixed(1) : "–");
 }
 function savePng() {
   const gap = 6, w = charts[0].ctx.canvas.width;
@@ -262,8 +289,9 @@ setInterval(() => {
   const now = performance.now(), fps = drawn * 1000 / (now - drawnAt);
   $("fps").textContent = fps.toFixed(1);
   $("fps").title = `${drawn ? (drawMs / drawn).toFixed(1) : "–"} ms per frame drawn`;
-  window.deskStats = { fps, drawMs: drawn ? drawMs / drawn : null, frameBytes };
-  drawn = 0; drawMs = 0; drawnAt = now;
+  window.deskStats = { fps, drawMs: drawn ? drawMs / drawn : null, frameBytes,
+                      framesIn: framesIn * 1000 / (now - drawnAt) };
+  drawn = 0; drawMs = 0; drawnAt = now; framesIn = 0;
   send({ op: "stats", fps });
 }, 2000);
 
