@@ -192,9 +192,11 @@ class ControlDeskNode(Node):
     # ------------------------------------------------------------------ states
     def _on_safety(self, msg: DiagnosticStatus) -> None:
         values = {kv.key: kv.value for kv in msg.values}
-        # the state the pages are shown, in the desk's log (the selector sends it on a change)
-        self.log.info(f"selector state: mode {values.get('mode')}, stopped {values.get('stopped')}"
-                      f", manual {values.get('manual')}: {msg.message}")
+        if values != {k: v for k, v in self.safety.items() if k in values} \
+                or msg.message != self.safety.get("message"):
+            # a changed state the pages are shown, in the desk's log (not each 1 Hz repeat)
+            self.log.info(f"selector state: mode {values.get('mode')}, stopped "
+                          f"{values.get('stopped')}, manual {values.get('manual')}: {msg.message}")
         self.manual_on = values.get("manual") == "True"
         self.safety_heard_at = time.monotonic()
         self.safety = {"heard": True, "level": int.from_bytes(msg.level, "little")

@@ -69,6 +69,10 @@ class Stream:
     def newest(self) -> Optional[int]:
         return int(self.t[(self.count - 1) % self.capacity]) if self.count else None
 
+    def newest_row(self) -> Optional[np.ndarray]:
+        """The values of the newest row (a view), None if there is none."""
+        return self.v[(self.count - 1) % self.capacity] if self.count else None
+
     def since(self, t0_ns: int) -> tuple[np.ndarray, np.ndarray]:
         """(stamps, values) in time order of the rows at or after t0_ns -- copies of those rows
         only (a frame asks for its window 25 times a second, not for the whole ring)."""
@@ -225,7 +229,7 @@ class PlotWindow:
 
     def _final_buckets(self, dt: int) -> dict[int, np.ndarray]:
         if dt not in self._final and len(self._final) >= CACHED_WINDOWS:
-            del self._final[next(iter(self._final))]       # the width used longest ago
+            del self._final[next(iter(self._final))]       # the width kept longest
         return self._final.setdefault(dt, {})
 
     def frame(self) -> dict:
@@ -255,9 +259,8 @@ class PlotWindow:
         traces = {name: [None if x != x else x for x in rows[:, j].tolist()]   # x != x: NaN
                   for j, name in enumerate(FRAME_TRACES)}
         origin = self.origin_ns if self.origin_ns is not None else 0
-        last = None
-        if self.samples.count:
-            newest = self.samples.v[(self.samples.count - 1) % self.samples.capacity]
+        newest, last = self.samples.newest_row(), None
+        if newest is not None:
             last = dict(zip(SAMPLE_FIELDS, (float(v) if np.isfinite(v) else None for v in newest)))
         t_axis = np.round((bucket_times(k_first * dt, dt, self.buckets) - origin) * 1e-9,
                           5).tolist()
