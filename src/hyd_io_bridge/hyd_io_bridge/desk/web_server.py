@@ -293,15 +293,12 @@ class DeskServer:
                 continue
             texts: dict[float, str] = {}
             for page in list(self.pages.values()):
-                if page.ws.closed:
-                    continue
-                if page.sending:
-                    # sent at the ack instead: a page whose ack came just after its tick drew
-                    # two frames of three (13-18 frames/s at 20/s), not every one
+                if page.sending:   # sent at its ack instead (an ack just after its tick
+                    # had the page draw two frames of three, 13-18 frames/s at 20/s)
                     page.skipped += page.owed     # a second tick on one frame: one lost
                     page.owed = True
-                    continue
-                self._send_frame(page, texts)
+                elif not page.ws.closed:
+                    self._send_frame(page, texts)
 
     def _send_frame(self, page: Page, texts: dict[float, str]) -> None:
         """The newest frame of `page`'s window to it; `texts`: frames built in this tick, by
