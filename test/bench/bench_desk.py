@@ -117,7 +117,9 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
     share = (cpu_seconds(desk_pid) - cpu0) / wall
     chain_share = (total_cpu(chain) - chain0) / wall
     chrome_share = (total_cpu(chrome) - chrome0) / wall
-    drawn = [f["fps"] for f in fps if f.get("fps")]
+    # every run's figure, a 0 too (a page that drew nothing in the 2 s before the run's end)
+    drawn = [f.get("fps") or 0.0 for f in fps if f]
+    came = [f.get("framesIn") or 0.0 for f in fps if f]
     per = [f["drawMs"] for f in fps if f.get("drawMs")]
 
     latch = []
@@ -140,7 +142,8 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
     print("browser gone while jogging -> manual 0 V: "
           + ", ".join(f"{how} {dt * 1e3:.0f} ms" for how, dt in dead.items()) + " (target <= 200 ms)")
     if drawn:
-        print(f"plots drawn: {min(drawn):.1f}..{max(drawn):.1f} frames/s, "
+        print(f"plots drawn: {min(drawn):.1f}..{max(drawn):.1f} frames/s of "
+              f"{min(came):.1f}..{max(came):.1f} received, "
               f"{sum(per) / max(len(per), 1):.1f} ms per frame (target >= 20 frames/s)")
     print(f"desk CPU share: {share * 100:.1f} % of a core (1 browser, loop at 1 kHz); the "
           f"browser's {chrome_share * 100:.0f} %")
