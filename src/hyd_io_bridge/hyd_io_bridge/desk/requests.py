@@ -32,7 +32,6 @@ FIELDS: dict[str, dict[str, type]] = {
     "set_param": {"node": str, "name": str, "value": object},
     "params": {"node": str},
     "window": {"s": float},
-    "stats": {"fps": float},
     "frame_ack": {},
 }
 

@@ -76,10 +76,6 @@ class Page:
     window_s: float = 10.0
     sending: bool = False
     owed: bool = False        # a frame tick came while `sending`: the frame goes at the ack
-    frames: int = 0
-    skipped: int = 0          # ticks lost to a page that had not acknowledged two of them
-    fps: float = 0.0          # as the page reports it (frames drawn per second)
-    opened: float = field(default_factory=time.monotonic)
 
 
 class DeskServer:
@@ -99,8 +95,6 @@ class DeskServer:
         self._ready = threading.Event()
         self._error: Optional[BaseException] = None
         self.url = ""
-        self.frame_seconds = 0.0     # time spent building frames (CPU of the desk's plots)
-        self.frames_built = 0
 
     # ------------------------------------------------------------------ life cycle
     def start(self, timeout: float = 10.0) -> str:
@@ -225,9 +219,6 @@ class DeskServer:
                 if req.op == "window":
                     page.window_s = min(60.0, max(5.0, req["s"]))
                     continue
-                if req.op == "stats":
-                    page.fps = req["fps"]
-                    continue
                 if req.op == "frame_ack":
                     page.sending = False
                     if page.owed:      # its tick passed while the last frame was on its way
@@ -295,7 +286,6 @@ class DeskServer:
             for page in list(self.pages.values()):
                 if page.sending:   # sent at its ack instead (an ack just after its tick
                     # had the page draw two frames of three, 13-18 frames/s at 20/s)
-                    page.skipped += page.owed     # a second tick on one frame: one lost
                     page.owed = True
                 elif not page.ws.closed:
                     self._send_frame(page, texts)
@@ -304,16 +294,12 @@ class DeskServer:
         """The newest frame of `page`'s window to it; `texts`: frames built in this tick, by
         window (one window computed once for all pages that show it)."""
         if page.window_s not in texts:
-            t0 = time.thread_time()
             frame = self.hub.frame(page.window_s)
             frame["type"] = "frame"
             texts[page.window_s] = json.dumps(frame)
-            self.frame_seconds += time.thread_time() - t0
-            self.frames_built += 1
         # `sending` stays set until the page acknowledges the frame (frame_ack): one frame in
         # flight per page. Without it a page that drew slower than the frames came let them
         # pile up in the socket (MBs on loopback) and every state and reply waited behind
         # them -- seconds, seen with two headless pages.
         page.sending = True
-        page.frames += 1
         page.outbox.put_nowait(texts[page.window_s])

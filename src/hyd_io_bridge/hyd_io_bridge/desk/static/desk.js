@@ -10,7 +10,7 @@ let limitBar = null, drawMs = 0, framesIn = 0;
 
 function send(obj) {
   if (ws && ws.readyState === 1) { ws.send(JSON.stringify(obj)); return true; }
-  if (!["stats", "jog_release", "frame_ack"].includes(obj.op))   // a request must not vanish unseen
+  if (!["jog_release", "frame_ack"].includes(obj.op))   // a request must not vanish unseen
     reply(REPLY_EL[obj.op] || "safety-reply", false, `${obj.op}: not sent, the desk is not connected`);
   return false;
 }
@@ -292,7 +292,6 @@ setInterval(() => {
   window.deskStats = { fps, drawMs: drawn ? drawMs / drawn : null, frameBytes,
                       framesIn: framesIn * 1000 / (now - drawnAt) };
   drawn = 0; drawMs = 0; drawnAt = now; framesIn = 0;
-  send({ op: "stats", fps });
 }, 2000);
 
 $("window").onchange = () => send({ op: "window", s: Number($("window").value) });
