@@ -39,8 +39,16 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-CONTROL_CHAIN = ("selector", "controller")   # the processes config/realtime.yaml pins to CPU -1
-RT_SHARE_LIMIT = 0.95    # /proc/sys/kernel/sched_rt_runtime_us / sched_rt_period_us by default
+RT_SHARE_LIMIT = 0.95
+"""The SCHED_FIFO share of a core past which this kernel stopped a FIFO thread for ~50 ms in
+every second (measured: README, Real time)."""
+
+
+def on_the_last_cpu(procs: dict) -> list[str]:
+    """The executables of `procs` whose process runs on the last CPU only: the control chain
+    (config/realtime.yaml pins it there once it is up)."""
+    last = max(os.sched_getaffinity(0))
+    return [name for name, p in procs.items() if os.sched_getaffinity(p.proc.pid) == {last}]
 
 
 def total_cpu(pids: list[int]) -> float:
@@ -93,7 +101,8 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
 
     # the tracking runs, with the page following them; the desk's CPU meanwhile
     desk_pid = procs["control_desk"].proc.pid
-    chain = [procs[n].proc.pid for n in CONTROL_CHAIN]
+    chain_names = on_the_last_cpu(procs)
+    chain = [procs[n].proc.pid for n in chain_names]
     chrome = page.processes()
     cpu0, wall0 = cpu_seconds(desk_pid), time.monotonic()
     chain0, chrome0 = total_cpu(chain), total_cpu(chrome)
@@ -147,7 +156,7 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
               f"{sum(per) / max(len(per), 1):.1f} ms per frame (target >= 20 frames/s)")
     print(f"desk CPU share: {share * 100:.1f} % of a core (1 browser, loop at 1 kHz); the "
           f"browser's {chrome_share * 100:.0f} %")
-    print(f"control chain's core ({' + '.join(CONTROL_CHAIN)}, SCHED_FIFO): "
+    print(f"control chain's core ({' + '.join(chain_names) or 'none pinned'}, SCHED_FIFO): "
           f"{chain_share * 100:.0f} % of it over the runs (past {RT_SHARE_LIMIT * 100:.0f} % in "
           f"any second the kernel stops them ~50 ms: README, Real time)")
     print(f"tracking with the desk open: max |e| {worst * 1e6:.1f} um over {len(names)} "
