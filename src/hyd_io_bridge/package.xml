@@ -16,7 +16,6 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>python3-pymodbus</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- the control desk: its web server; its plotting library uPlot comes from npm at build time
        (package.json here: `npm ci`, then setup.py copies it into the package) -->
@@ -25,6 +24,8 @@
   <build_depend>npm</build_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- the Modbus reference the tests hold modbus_tcp.py's client and server against -->
+  <test_depend>python3-pymodbus</test_depend>
   <!-- the desk's browser tests: selenium driving Debian's chromium + chromium-driver -->
   <test_depend>python3-selenium</test_depend>
 

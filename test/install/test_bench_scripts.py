@@ -14,6 +14,7 @@ BENCH = Path(__file__).resolve().parents[1] / "bench"
 CASES = {
     "bench_plant_sim.py": ([], ["real time", "faster than LSODA", "simulator / bare rclpy p99"]),
     "bench_bags.py": ([], ["k = 1: published", "ratio hyd_bag summary / bare rosbags"]),
+    "bench_modbus.py": ([], ["TcpClient -> pymodbus server", "both together"]),
     "bench_control_loop.py": ([], ["recorder on",
                                    "CPU while the runs ran: recorder", "the loop's processes",
                                    "bare loop", "the graph (+ recorder)",

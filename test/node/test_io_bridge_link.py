@@ -119,5 +119,5 @@ def test_a_virtual_rig_whose_server_cannot_run_ends_with_the_reason(processes):
                              param_args({"io.modbus.port": PORT + 50}), name="virtual_rig_2")
     code = second.wait(20.0)
     assert code == 2, second.output()
-    assert "Modbus server failed" in second.output()
+    assert f"Modbus server cannot listen on 127.0.0.1:{PORT + 50}" in second.output(), second.output()
     assert first.running()

@@ -89,11 +89,6 @@ class BridgeNode(Node):
 
     def __init__(self, **node_options) -> None:
         super().__init__(NODE_NAME, **node_options)
-        try:
-            import pymodbus.client  # noqa: F401 -- fail at start-up, not later in the I/O thread
-        except ImportError as exc:
-            raise StartupError(f"pymodbus is not installed ({exc}): "
-                               "pip install -r config/requirements.txt") from exc
         self.params = ParameterBinder(self, param_defs(), CONFIG_FILES,
                                       validate=values_problem, on_change=self._on_change)
         v = self.params.values

@@ -1,10 +1,10 @@
 """The I/O bridge's Modbus TCP link to the rig's I/O module. No rclpy import.
 
-- `ModbusLink`: one connection (pymodbus client, no retries of its own). Per period one
+- `ModbusLink`: one connection (modbus_tcp.TcpClient, no retries of its own). Per period one
   function-23 transaction writes the output block and reads the input block, or -- while there
   are no outputs to write -- a read of the input block; either way the inputs come back converted
-  to SI by register_map.py. A failed transaction raises ConnectionError (or OSError, or one of
-  pymodbus's exceptions).
+  to SI by register_map.py. A failed transaction raises ConnectionError (modbus_tcp's
+  ModbusLinkError, its text saying what failed) or OSError.
 - `Backoff`: the reconnect delay, doubling from its minimum to its maximum, back to the minimum
   once connected.
 - `run_with_reconnect`: connect, run a session on the connection until it fails, close, wait,
@@ -16,6 +16,7 @@ import threading
 from dataclasses import dataclass
 from typing import Callable, Optional
 
+from .modbus_tcp import TcpClient
 from .register_map import INPUTS, RawInputs, RegisterMap
 
 
@@ -36,13 +37,11 @@ class ModbusLink:
     """One Modbus TCP connection to the I/O module (see module docstring)."""
 
     def __init__(self, config: LinkConfig, rmap: RegisterMap):
-        from pymodbus.client import ModbusTcpClient  # the node checks it is there at start-up
-        self.client = ModbusTcpClient(config.host, port=config.port, timeout=config.timeout_s,
-                                      retries=0)
-        self.device_id, self.rmap = config.device_id, rmap
+        self.client = TcpClient(config.host, config.port, config.device_id, config.timeout_s)
+        self.rmap = rmap
 
     def connect(self) -> bool:
-        return bool(self.client.connect())
+        return self.client.connect()
 
     def close(self) -> None:
         self.client.close()
@@ -53,23 +52,12 @@ class ModbusLink:
         regs = self._read() if outputs is None else self._exchange(outputs)
         return self.rmap.decode_inputs(regs)
 
-    @staticmethod
-    def _check(r, what: str):
-        if r.isError():
-            raise ConnectionError(f"{what}: {r}")
-        return r
-
     def _read(self) -> list[int]:
-        r = self._check(self.client.read_holding_registers(
-            self.rmap.input_address, count=len(INPUTS), device_id=self.device_id), "read inputs")
-        return list(r.registers)
+        return self.client.read_holding(self.rmap.input_address, len(INPUTS))
 
     def _exchange(self, outputs: list[int]) -> list[int]:
-        r = self._check(self.client.readwrite_registers(
-            read_address=self.rmap.input_address, read_count=len(INPUTS),
-            write_address=self.rmap.output_address, values=outputs, device_id=self.device_id),
-            "write outputs / read inputs")
-        return list(r.registers)
+        return self.client.read_write(self.rmap.input_address, len(INPUTS),
+                                      self.rmap.output_address, outputs)
 
 
 class Backoff:
@@ -96,7 +84,7 @@ def run_with_reconnect(config: Callable[[], LinkConfig], rmap: RegisterMap, stop
     """Until `stop` is set: connect (with `config()` as it is now), call `on_connect()`, run
     `session(link)` until it raises, report why on `on_lost(why)`, close, wait the Backoff's
     delay (`on_retry()` after it) and connect again. A failed connect counts as a loss too; so
-    does any exception of the session (pymodbus raises its own classes), never a dead thread."""
+    does any other exception of the session, never a dead thread."""
     first = config()
     backoff = Backoff(first.reconnect_min_s, first.reconnect_max_s)
     while not stop.is_set():
@@ -111,7 +99,7 @@ def run_with_reconnect(config: Callable[[], LinkConfig], rmap: RegisterMap, stop
             session(link)
         except (ConnectionError, OSError) as exc:
             on_lost(str(exc))
-        except Exception as exc:  # noqa: BLE001 -- pymodbus raises its own exception classes
+        except Exception as exc:  # noqa: BLE001 -- the I/O thread must outlive any failure
             on_lost(f"{type(exc).__name__}: {exc}")
         finally:
             link.close()

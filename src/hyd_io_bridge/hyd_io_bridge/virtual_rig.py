@@ -59,7 +59,7 @@ class VirtualRigNode(Node):
             raise StartupError(str(exc)) from None
         self.image = VirtualRigImage(self.sim, self.rmap, self.rig.lockstep)
         self.rig.start()
-        # a server that cannot run (port taken, pymodbus missing) ends the node with the reason:
+        # a server that cannot run (port taken) ends the node with the reason:
         # a virtual rig without its I/O must not look alive
         self.done = Future()
         host, port = self.io["io.modbus.host"], self.io["io.modbus.port"]
