@@ -7,6 +7,8 @@
   and the all-stop stays latched until it is reset. (The Modbus path: test_fault_modbus.py.)
 Figures are printed (pytest -s shows them).
 """
+import re
+
 import pytest
 from support.fault_graph import TRAJ, first_of_the_stop, loop_runs_again, running_graph, wait_stopped
 
@@ -58,12 +60,21 @@ def test_controller_killed_mid_move_trips_the_watchdog_and_the_piston_holds(real
     # watchdog at every sample (10 ms margin for DDS delivery).
     bound = WATCHDOG_S + PERIOD_S + 0.010
     f = kill_controller_mid_move(g)
+    # Two clocks: the selector judges the command's age by its arrival (its cause names the age
+    # it saw), the topic's figure is in sample stamps -- the stop's sample against the one the
+    # last command answered. A stop sample delivered a millisecond or two late (a loaded
+    # machine) puts the stamps' figure below the watchdog while the age was above it (seen:
+    # 49.0 ms in stamps, "none for 51 ms" in the cause): the watchdog's lower bound is the age,
+    # the upper bound -- what the plant gets -- holds for both.
+    age = re.search(r"none for (\d+) ms", f["cause"])
     print(f"\n  controller SIGKILL at {f['v'] * 1e3:.1f} mm/s: stop {f['reaction'] * 1e3:.1f} ms "
-          f"after its last command (watchdog {WATCHDOG_S * 1e3:.0f} ms + 1 period); piston moved "
+          f"after its last command in sample stamps, '{f['cause']}' (watchdog "
+          f"{WATCHDOG_S * 1e3:.0f} ms + 1 period); piston moved "
           f"{(f['x1'] - f['x0']) * 1e6:.0f} um in the first second, then "
           f"{abs(f['x3'] - f['x1']) * 1e6:.1f} um in 2 s")
-    assert f["code"] is StopCause.WATCHDOG, f["cause"]
-    assert WATCHDOG_S <= f["reaction"] <= bound, f"{f['reaction'] * 1e3:.1f} ms"
+    assert f["code"] is StopCause.WATCHDOG and age, f["cause"]
+    assert WATCHDOG_S * 1e3 <= int(age.group(1)) <= bound * 1e3, f["cause"]   # (rounded to 1 ms)
+    assert f["reaction"] <= bound, f"{f['reaction'] * 1e3:.1f} ms"
     assert abs(f["x1"] - f["x0"]) < 1.0e-3   # comes to rest (mode 2: chamber A relaxes)
     assert abs(f["x3"] - f["x1"]) < 20e-6    # and holds
     assert g.diag["selector"]["cause_code"] == "WATCHDOG"   # the reason, on /diagnostics too

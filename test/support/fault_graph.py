@@ -5,6 +5,7 @@ import os
 import signal
 
 from support.isolation import node_echo
+from support.edge_testing import RAISED
 from diagnostic_msgs.msg import DiagnosticArray
 from trajectory_msgs.msg import JointTrajectory
 
@@ -30,6 +31,7 @@ class Graph:
         for spec in specs:
             start_node(self.group, spec)
         self.session = RigSession(session_name)
+        self.restarted = None   # the newest process restarted (restart)
         self.pump: list[tuple[int, float]] = []      # (stamp [ns], u [V]) on the actuator topic
         self.diag: dict[str, dict] = {}              # newest /diagnostics values per node
         n = self.session.node
@@ -61,7 +63,8 @@ class Graph:
         # reports from before the restart say nothing of the graph after it (seen: the killed
         # controller's last 'no fault' let loop_runs_again reset before the new one answered)
         self.diag.clear()
-        return start_node(self.group, self.specs[name])
+        self.restarted = start_node(self.group, self.specs[name])
+        return self.restarted
 
     def others_running(self, *dead):
         """Every node not named in `dead` (by its newest process) still runs."""
@@ -104,6 +107,13 @@ def loop_runs_again(g: Graph, expected: StopCause) -> str:
     except SessionError as exc:   # what the nodes said is what tells why (seen once in CI)
         said = {f"{p.name} ({p.proc.pid})": p.output()[-1500:] for p in g.group.nodes}
         raise AssertionError(f"{exc}; the nodes' last output: {said}") from exc
+    # and the restarted process at its real-time priority: it raises itself UP_AFTER_S after it
+    # is up (node_main), and until then it runs at the normal priority beside the whole test
+    # run (seen: the graph whole again, reset, and the restarted simulator's samples stopped
+    # for 60 ms a moment later -- "no sample for 60 ms, so no controller command either")
+    if g.restarted is not None:
+        s.spin_until(lambda: any(w in g.restarted.output() for w in RAISED), 10.0,
+                     f"the restarted {g.restarted.name} at its real-time priority")
     s.ensure_running(reset=(expected,))
     n = len(g.pump)
     s._pause(1.5)
