@@ -85,17 +85,15 @@ def test_simulator_selector_killed_mid_move_0_v_and_mode_2_within_its_timeout(si
     _, sim, sel = sim_graph
     op = Operator(probe)
     # the stamp of the sample after which the plant stepped at 0 V and in mode 2
-    f = kill_selector_mid_move(op, sel, "plant_sim", TIMEOUT_S, "actuator_timeout_stamp_ns")
+    f = kill_selector_mid_move(op, sel, "plant_sim", sim, TIMEOUT_S, "actuator_timeout_stamp_ns")
     rep = f["report"]
     print(figures("simulator", f, TIMEOUT_S))
-    # one timeout more than before the kill (a start-up stall may have counted one already)
-    assert int(rep["actuator_timeouts"]) == f["timeouts_before"] + 1, (f["timeouts_before"], rep)
+    assert int(rep["actuator_timeouts"]) >= 1, rep   # (exactly one since the kill: check_the_stop)
     assert rep["actuator_timeout_active"] == "True", rep
     assert "no actuator pump command" in rep["actuator_timeout_cause"], rep
     assert rep["level"] == diagnostics.ERROR and rep["mode"] == "2", rep
     assert rep["pump_voltage_v"] == "0"
     check_the_stop(f, TIMEOUT_S)
-    assert "actuator timeout" in sim.output() and sim.output().count("actuator timeout:") == 1
     # a fresh pump command (as a restarted selector's) clears it
     pub = probe.publisher(contract.PUMP_VOLTAGE, JointState)
     pub.publish(messages.pump_voltage_msg(0.0, 0))

@@ -77,19 +77,17 @@ def test_bridge_selector_killed_mid_move_0_v_and_mode_2_within_its_timeout(modbu
     _, rig, br, sel = modbus_graph
     op = Operator(probe)
     # the instant (this PC's clock) the bridge built the first 0 V, mode 2 output image
-    f = kill_selector_mid_move(op, sel, "io_bridge", BRIDGE_TIMEOUT_S, "actuator_timeout_at_ns")
+    f = kill_selector_mid_move(op, sel, "io_bridge", br, BRIDGE_TIMEOUT_S, "actuator_timeout_at_ns")
     rep = f["report"]
     probe.spin_until(lambda: op.report("plant_sim").get("mode") == "2", 3.0, "mode 2 on the rig")
     rig_rep = op.report("plant_sim")
     print(figures("Modbus path", f, BRIDGE_TIMEOUT_S))
-    # one timeout more than before the kill (a start-up stall may have counted one already)
-    assert int(rep["actuator_timeouts"]) == f["timeouts_before"] + 1, (f["timeouts_before"], rep)
+    assert int(rep["actuator_timeouts"]) >= 1, rep   # (exactly one since the kill: check_the_stop)
     assert rep["actuator_timeout_active"] == "True", rep
     assert "no actuator pump command" in rep["actuator_timeout_cause"], rep
     assert rep["level"] == diagnostics.ERROR, rep
     assert rig_rep["pump_voltage_v"] == "0", rig_rep   # what the rig got over Modbus
     check_the_stop(f, BRIDGE_TIMEOUT_S)
-    assert br.output().count("actuator timeout:") == 1
     pub = probe.publisher(contract.PUMP_VOLTAGE, JointState)
     pub.publish(messages.pump_voltage_msg(0.0, 0))
     assert br.wait_for_output("fresh pump commands again", 5.0), br.output()[-2000:]

@@ -1,6 +1,7 @@
 """Helpers of the actuator edge's safety tests (issue 12, rules 3 and 7; test_edge_safety_*.py):
 the operator's side of a running graph, and the figures of a selector SIGKILLed mid-move."""
 import os
+import re
 import signal
 import time
 
@@ -108,10 +109,12 @@ def hears(proc, verdict: str, after: int = 0) -> bool:
     return verdict in out and out.rfind(verdict) == max(out.rfind(ALLOWED), out.rfind(REFUSED))
 
 
-def kill_selector_mid_move(op: Operator, selector, edge: str, timeout_s: float, zero_key: str) -> dict:
+def kill_selector_mid_move(op: Operator, selector, edge: str, edge_proc, timeout_s: float,
+                           zero_key: str) -> dict:
     """Drive at MANUAL_V in mode 1, SIGKILL the selector, wait for the edge's timeout report
     (`zero_key`: its value for the instant the outputs went to 0 V [ns]); the figures [ms] and
-    what the assertions need."""
+    what the assertions need (`timeouts_logged`: the edge process's timeout lines since the
+    kill)."""
     probe = op.probe
     op.manual_on_and_unlatched()
     op.mode(1)
@@ -122,8 +125,9 @@ def kill_selector_mid_move(op: Operator, selector, edge: str, timeout_s: float, 
     # the selector drives the piston up to the kill (no all-stop of its own: then it would be
     # its 0 V, not the edge's timeout, that stops the piston)
     assert v_kill > 5e-3 and op.values()["stopped"] == "False", (v_kill, op.values())
-    # the timeouts the edge had counted before (one at start-up is possible: see below)
-    timeouts_before = int(op.report(edge).get("actuator_timeouts", "0") or "0")
+    # the edge's log from here on: its timeouts since the kill (one before it, at start-up, is
+    # possible -- see below -- and the /diagnostics count may not show it yet: it is 1 Hz)
+    mark = len(edge_proc.output())
     kill_ns = time.time_ns()   # the nodes' ROS clock is this system clock (real time)
     os.kill(selector.proc.pid, signal.SIGKILL)
     assert selector.wait(5.0) == -signal.SIGKILL
@@ -147,26 +151,40 @@ def kill_selector_mid_move(op: Operator, selector, edge: str, timeout_s: float, 
     rest_ns, x_rest = after[i][0], after[i][1][0]
     zero_ns = int(rep[zero_key])
     v_braking = next(xv[1] for st, xv in after if st >= zero_ns + 25_000_000)
-    return dict(v_kill=v_kill, report=rep, timeouts_before=timeouts_before,
-                zero_ms=(zero_ns - kill_ns) * 1e-6,
+    # the age of the newest command the edge had when it wrote 0 V, by its own clock (its cause)
+    age = re.search(r"no actuator pump command for (\d+) ms", rep.get("actuator_timeout_cause", ""))
+    assert age, rep
+    zero_ms = (zero_ns - kill_ns) * 1e-6
+    return dict(v_kill=v_kill, report=rep, age_ms=float(age.group(1)), zero_ms=zero_ms,
+                silent_ms=zero_ms - float(age.group(1)),
+                timeouts_logged=edge_proc.output()[mark:].count("actuator timeout:"),
                 rest_ms=(rest_ns - kill_ns) * 1e-6, v_braking=v_braking,
                 travel_um=(x_rest - after[0][1][0]) * 1e6, hold_um=abs(after[-1][1][0] - x_rest) * 1e6)
 
 
 def check_the_stop(f: dict, timeout_s: float) -> None:
-    """0 V + mode 2 within the timeout (judged every 1 ms from the last command's arrival, <= 1 ms
-    before the kill; 10 ms for the report's way), braking at once, at rest and holding."""
-    assert timeout_s * 1e3 - 5.0 <= f["zero_ms"] <= timeout_s * 1e3 + 10.0, f["zero_ms"]
+    """Exactly one timeout since the kill; 0 V + mode 2 once the newest command is older than the
+    timeout (judged every 1 ms from its arrival: the age the edge names, up to 1 ms over, 10 ms
+    for a late period); braking at once, at rest and holding.
+
+    Two figures: the age is the edge's (rule 3); kill -> 0 V adds the time the selector had
+    been silent before the kill -- its own delay, not the edge's (seen in CI: 0 V 215.6 and
+    223 ms after the kill). That part must be >= 0, give or take a command on its way."""
+    assert f["timeouts_logged"] == 1, f
+    assert timeout_s * 1e3 <= f["age_ms"] <= timeout_s * 1e3 + 10.0, f
+    assert f["silent_ms"] >= -5.0, f
     assert f["v_braking"] < 0.6 * f["v_kill"], f   # 25 ms after 0 V + mode 2: braking
     # mode 2 blocks the cylinder: chamber A relaxes (time constant ~25 ms at 50 bar, see the
     # controller-kill row of the README's faults table), below AT_REST ~100 ms after 0 V
-    assert f["rest_ms"] <= timeout_s * 1e3 + 150.0, f["rest_ms"]
+    assert f["rest_ms"] - f["zero_ms"] <= 150.0, f
     assert f["hold_um"] < 20.0, f
 
 
 def figures(what: str, f: dict, timeout_s: float) -> str:
     return (f"\n  {what}, selector SIGKILL at {f['v_kill'] * 1e3:.1f} mm/s: 0 V + mode 2 "
-            f"{f['zero_ms']:.1f} ms after the kill (actuator_timeout_s {timeout_s * 1e3:.0f} ms), "
+            f"{f['zero_ms']:.1f} ms after the kill, the newest command then {f['age_ms']:.0f} ms "
+            f"old (actuator_timeout_s {timeout_s * 1e3:.0f} ms; the selector silent "
+            f"{f['silent_ms']:.1f} ms before the kill), "
             f"piston below {AT_REST * 1e3:g} mm/s {f['rest_ms']:.1f} ms after it "
             f"({f['travel_um']:.0f} um travelled since the kill), then {f['hold_um']:.1f} um")
 
