@@ -119,8 +119,15 @@ def loop_runs_again(g: Graph, expected: StopCause) -> str:
     s._pause(1.5)
     assert not g.stopped(), (f"the loop tripped after the restart: {s.safety.get('cause')}; "
                              f"selector: {g.diag.get('selector')}")
-    driven = sum(1 for _, u in g.pump[n:] if u != 0.0)
-    assert driven > 1000, f"only {driven} controller commands on the pump in 1.5 s"
+    # 1.5 s of the rig's time from the first command after the reset, in the 50 Hz batches
+    # however late they come (seen on a slow spell: 791 counted in 1.5 s of this clock)
+    s.spin_until(lambda: len(g.pump) > n, 10.0, "the pump commands after the reset")
+    t0 = g.pump[n][0]
+    s.spin_until(lambda: g.pump[-1][0] >= t0 + 1_500_000_000, 10.0,
+                 "the pump commands of 1.5 s after the reset")
+    window = [u for t, u in g.pump[n:] if t < t0 + 1_500_000_000]
+    driven = sum(1 for u in window if u != 0.0)
+    assert driven > 1000, f"only {driven} controller commands of {len(window)} on the pump in 1.5 s"
     return f"loop running again ({driven} commands in 1.5 s)"
 
 
