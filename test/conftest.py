@@ -78,9 +78,17 @@ def ros():
 def probe(ros):
     """A test-side ROS node with helpers to publish, collect and wait (see support/rig_testing.py)."""
     from support.rig_testing import Probe
+    # The probe is a node of this process, and some tests make it the operator whose manual
+    # command the selector's dead-man wants repeated every 0.3 s. A full garbage collection of
+    # what the session's earlier tests left here ran 199 ms without a break (perf sched: the
+    # test process's one run of 199 ms at the moment a dead-man trip failed an edge test, no
+    # scheduling delay above 20 ms): collect now and keep those objects out of later passes.
+    gc.collect()
+    gc.freeze()
     p = Probe()
     yield p
     p.close()
+    gc.unfreeze()   # what this test and the earlier ones leave may be collected again
 
 
 @pytest.fixture

@@ -39,6 +39,15 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          durability=DurabilityPolicy.VOLATILE)
 """Commands: delivered or visibly not (a best-effort command could vanish silently)."""
 
+REPEATED_COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                  reliability=ReliabilityPolicy.BEST_EFFORT,
+                                  durability=DurabilityPolicy.VOLATILE)
+"""A command its sender repeats (the manual dead-man's): the newest supersedes a lost one. Not
+reliable: a reliable reader hands a message over only once every earlier one is there, so one
+lost datagram would hold back all the fresh repeats after it until the writer repairs it (Fast
+DDS: on its next heartbeat, 3 s by default, or one piggybacked on later data) -- and the
+dead-man would trip on commands that were sent in time."""
+
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -116,7 +125,7 @@ CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", SENSOR_QOS,
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", COMMAND_QOS,
                     "status[]: one entry per node, 1 Hz", "every node")
 
-MANUAL_COMMAND = Topic("/hyd/manual/pump_voltage", "sensor_msgs/msg/JointState", COMMAND_QOS,
+MANUAL_COMMAND = Topic("/hyd/manual/pump_voltage", "sensor_msgs/msg/JointState", REPEATED_COMMAND_QOS,
                        "name/position: u_pump [V]: the operator's manual pump command, repeated at "
                        "least every safety.manual_timeout_s (dead-man; a panel sends it every 0.1 s)",
                        "operator panel")
