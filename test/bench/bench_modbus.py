@@ -16,14 +16,17 @@ together at most a third of pymodbus's.
 from __future__ import annotations
 
 import argparse
-import asyncio
-import threading
+import sys
 import time
+from pathlib import Path
 
 from hyd_io_bridge.bridge_params import default_register_map
 from hyd_io_bridge.modbus_server import RegisterServer
 from hyd_io_bridge.modbus_tcp import TcpClient
 from hyd_io_bridge.register_map import INPUTS, OUTPUTS
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # test/support
+from support.pymodbus_reference import ReferenceServer  # noqa: E402
 
 RMAP = default_register_map()
 IA, OA = RMAP.input_address, RMAP.output_address
@@ -31,30 +34,9 @@ IMAGE = RMAP.encode_inputs(0, 0.3734, 52e5, 50e5, 2e5, 0.004, False, False)
 BLOCK = RMAP.encode_outputs(7, 2.5, 50e5, RMAP.decode_outputs([0] * len(OUTPUTS)).pattern)
 
 
-class PymodbusServer:
-    """pymodbus's server (simulator device, its asyncio thread) answering with IMAGE, as the
-    RegisterServer did before modbus_tcp.py."""
-
-    def __init__(self, port: int):
-        from pymodbus.server import StartAsyncTcpServer
-        from pymodbus.simulator import DataType, SimData, SimDevice
-        size = max(IA + len(INPUTS), OA + len(OUTPUTS))
-
-        async def action(func_code, start_address, address, count, registers, values):
-            registers[IA - start_address:IA - start_address + len(INPUTS)] = IMAGE
-            return None
-
-        device = SimDevice(id=1, simdata=[SimData(0, values=[0] * size, datatype=DataType.REGISTERS)],
-                           action=action)
-        self.loop = asyncio.new_event_loop()
-        self.thread = threading.Thread(target=lambda: self.loop.run_until_complete(
-            StartAsyncTcpServer(context=device, address=("127.0.0.1", port))), daemon=True)
-        self.thread.start()
-
-    def close(self) -> None:
-        from pymodbus.server import ServerAsyncStop
-        asyncio.run_coroutine_threadsafe(ServerAsyncStop(), self.loop).result(timeout=2.0)
-        self.thread.join(timeout=2.0)
+async def _serve_image(func_code, start_address, address, count, registers, values):
+    """pymodbus's hook: every access sees IMAGE, as the RegisterServer's owner would give it."""
+    registers[IA - start_address:IA - start_address + len(INPUTS)] = IMAGE
 
 
 def ours_client(port: int):
@@ -96,7 +78,7 @@ def main() -> int:
     a = ap.parse_args()
     n = 300 if a.short else a.transactions
     ours = RegisterServer(RMAP, "127.0.0.1", a.port, 1, lambda written: IMAGE, print)
-    ref = PymodbusServer(a.port + 1)
+    ref = ReferenceServer(a.port + 1, [0] * max(IA + len(INPUTS), OA + len(OUTPUTS)), _serve_image)
     try:
         rows = {"pymodbus client -> RegisterServer": run(pymodbus_client, a.port, n),
                 "TcpClient -> RegisterServer": run(ours_client, a.port, n),

@@ -3,7 +3,6 @@ rig's server) held against the reference implementation, pymodbus, over loopback
 client against the RegisterServer, the TcpClient against pymodbus's server -- the same registers
 either way, exception answers understood both ways -- and the client's own failures (no answer
 in time, a mismatched answer) raised with what went wrong."""
-import asyncio
 import socket
 import struct
 import threading
@@ -16,6 +15,7 @@ from hyd_io_bridge.modbus_tcp import HEADER, ModbusLinkError, TcpClient
 from hyd_io_bridge.register_map import INPUTS, OUTPUTS
 
 from support.modbus_testing import RMAP, ImageServer, free_port, wait_for
+from support.pymodbus_reference import ReferenceServer
 
 IA, OA = RMAP.input_address, RMAP.output_address
 SIZE = max(IA + len(INPUTS), OA + len(OUTPUTS))
@@ -37,30 +37,9 @@ def pymodbus_client(ours):
     c.close()
 
 
-class ReferenceServer:
-    """pymodbus's server (its simulator device, an asyncio thread of its own) holding SIZE
-    registers, 0, 1, 2, ... at the start."""
-
-    def __init__(self, port: int):
-        from pymodbus.server import StartAsyncTcpServer
-        from pymodbus.simulator import DataType, SimData, SimDevice
-        self.port = port
-        device = SimDevice(id=1, simdata=[SimData(0, values=list(range(SIZE)),
-                                                  datatype=DataType.REGISTERS)])
-        self.loop = asyncio.new_event_loop()
-        self.thread = threading.Thread(target=lambda: self.loop.run_until_complete(
-            StartAsyncTcpServer(context=device, address=("127.0.0.1", port))), daemon=True)
-        self.thread.start()
-
-    def close(self) -> None:
-        from pymodbus.server import ServerAsyncStop
-        asyncio.run_coroutine_threadsafe(ServerAsyncStop(), self.loop).result(timeout=2.0)
-        self.thread.join(timeout=2.0)
-
-
 @pytest.fixture
 def reference():
-    s = ReferenceServer(free_port())
+    s = ReferenceServer(free_port(), range(SIZE))   # registers 0, 1, 2, ... at the start
     yield s
     s.close()
 
