@@ -5,7 +5,8 @@ sample carries NaN for p_A (and only p_A), the bridge says so once per episode a
 /diagnostics. And a register map whose pressure full scale lies below the system limit is
 refused at start with the reason.
 
-The server is pymodbus (the project's Modbus library) with the virtual rig's register map: the
+The server is pymodbus (the reference the project's own Modbus TCP is held against: the bridge's
+client talks to it here) with the virtual rig's register map: the
 step counter moves on every read, as a live I/O module's does, so the bridge runs in real time;
 the other registers hold what the test put there (the virtual rig's plant could not be driven to
 315 bar: its relief valve opens at 250)."""
