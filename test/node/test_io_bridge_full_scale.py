@@ -12,7 +12,6 @@ the other registers hold what the test put there (the virtual rig's plant could 
 315 bar: its relief valve opens at 250)."""
 from __future__ import annotations
 
-import asyncio
 import math
 import threading
 
@@ -23,6 +22,7 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
 from support.isolation import DOMAIN_ID
+from support.pymodbus_reference import ReferenceServer
 from hyd_io_bridge.register_map import INPUTS, OUTPUTS
 from support.rig_testing import every_message
 from hyd_msgs_util import contract, diagnostics
@@ -39,35 +39,21 @@ NODE_PARAMS = {"realtime.thread_priority": 0, "realtime.lock_memory": False}
 
 
 class FixedRegisterServer:
-    """A Modbus TCP server (pymodbus, its own asyncio thread) serving `inputs` at the map's
-    input block; the step counter (the first two registers) counts the reads."""
+    """pymodbus's server (support/pymodbus_reference.py) serving `inputs` at the map's input
+    block; the step counter (the first two registers) counts the reads."""
 
     def __init__(self, port: int):
         self.port = port
         self.inputs = RMAP.encode_inputs(0, 0.3734, 52e5, 50e5, 2e5, 0.004, False, False)
         self.step = 0
         self._lock = threading.Lock()
-        self._loop = asyncio.new_event_loop()
-        self._failed: list[BaseException] = []
-        self._thread = threading.Thread(target=self._serve, name="test-modbus-server", daemon=True)
-        self._thread.start()
+        size = max(RMAP.input_address + len(INPUTS), RMAP.output_address + len(OUTPUTS))
+        self._server = ReferenceServer(port, [0] * size, self._action)
 
     def set_register(self, name: str, counts: int) -> None:
         """An input register (INPUTS name) to signed `counts` from the next read on."""
         with self._lock:
             self.inputs[INPUTS.index(name)] = counts & 0xFFFF
-
-    def _serve(self) -> None:
-        from pymodbus.server import StartAsyncTcpServer
-        from pymodbus.simulator import DataType, SimData, SimDevice
-        size = max(RMAP.input_address + len(INPUTS), RMAP.output_address + len(OUTPUTS))
-        device = SimDevice(id=1, simdata=[SimData(0, values=[0] * size, datatype=DataType.REGISTERS)],
-                           action=self._action)
-        try:
-            self._loop.run_until_complete(StartAsyncTcpServer(
-                context=device, address=("127.0.0.1", self.port)))
-        except BaseException as exc:  # noqa: BLE001 -- seen by the test through `failed`
-            self._failed.append(exc)
 
     async def _action(self, func_code, start_address, address, count, registers, values):
         ia = RMAP.input_address
@@ -79,12 +65,10 @@ class FixedRegisterServer:
         return None
 
     def close(self) -> None:
-        from pymodbus.server import ServerAsyncStop
         try:
-            asyncio.run_coroutine_threadsafe(ServerAsyncStop(), self._loop).result(timeout=2.0)
+            self._server.close()
         except Exception:  # noqa: BLE001 -- the server may not have started: nothing to stop
             pass
-        self._thread.join(timeout=2.0)
 
 
 @pytest.fixture
@@ -118,7 +102,7 @@ def test_p_a_at_full_scale_latches_the_selector_naming_the_sensor_and_reads_nan(
     requests = probe.collect(contract.ALL_STOP_REQUEST, String, every_message(contract.ALL_STOP_REQUEST))
     diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
     probe.spin_until(lambda: len(samples) > 20 and state, 20.0, "samples from the bridge")
-    assert not server._failed, server._failed
+    assert not server._server.failed, server._server.failed
     assert all(math.isfinite(v) for m in samples for v in m.position)
     assert p_a_of(samples[-1]) == pytest.approx(52e5, abs=315e5 / 32768)
     # a fresh selector is idle (mode 2, not latched); no controller here: manual operation (the

@@ -21,9 +21,16 @@ class ReferenceServer:
         device = SimDevice(id=1, simdata=[SimData(0, values=list(values), datatype=DataType.REGISTERS)],
                            action=action)
         self.loop = asyncio.new_event_loop()
-        self.thread = threading.Thread(target=lambda: self.loop.run_until_complete(
-            StartAsyncTcpServer(context=device, address=("127.0.0.1", port))), daemon=True)
+        self.failed: list[BaseException] = []   # why the server could not run, for the test
+        self._serving = StartAsyncTcpServer(context=device, address=("127.0.0.1", port))
+        self.thread = threading.Thread(target=self._serve, daemon=True)
         self.thread.start()
+
+    def _serve(self) -> None:
+        try:
+            self.loop.run_until_complete(self._serving)
+        except BaseException as exc:  # noqa: BLE001 -- seen by the test through `failed`
+            self.failed.append(exc)
 
     def close(self) -> None:
         from pymodbus.server import ServerAsyncStop
