@@ -6,6 +6,8 @@ plant_sim:
     rate_hz: 1000.0          # sample rate = model step rate [Hz] (read-only)
     lockstep: false          # true: advance one period per pump command answering the last sample (read-only)
     lockstep_resend_s: 0.2   # lockstep: re-send the current sample if no answer came within this [s]
+    lockstep_speed: 0.0      # lockstep: at most this many simulated s per wall s (1.0: paced to real
+                             # time, as the desk's tests run it; 0: as fast as the graph answers) (read-only)
     substeps: 1              # integrator steps per period (read-only); 1 meets the accuracy target at 1 kHz
     actuator_timeout_s: 0.2  # s, real time: no valid pump command for this long (the selector gone) -> 0 V
                              # and mode 2 until the next one; 4 selector watchdog periods (read-only)

@@ -6,7 +6,8 @@
 # node and the control desk at nice -10 (their `nice` parameter: ahead of a browser). Where the OS refuses (no root / CAP_SYS_NICE and no rtprio limit), the node
 # says so once and runs on at the normal priority. Read-only; per node: a section named after it.
 # A loop node in lockstep or on use_sim_time runs at the normal priority on any CPU whatever this
-# says (node_main.paced_by_the_simulator): a lockstep loop has no real time to keep.
+# says (node_main.paced_by_the_simulator): a lockstep loop has no real time to keep -- unless the
+# lockstep is paced to real time (paced_lockstep).
 /**:
   ros__parameters:
     realtime:
@@ -14,6 +15,8 @@
       lock_memory: true     # mlockall(MCL_CURRENT | MCL_FUTURE)
       cpu_affinity: [-1]    # the control chain (selector, controller) on the last CPU (negative:
                             # counted from the last); the rig's side on the one before (below)
+      paced_lockstep: false # true (the graph launchers' --paced): in lockstep paced to real time
+                            # the loop keeps this scheduling -- it has the real time's CPU to spend
 # The rig's side -- the simulator (and the virtual rig, also node plant_sim) and the I/O bridge --
 # on a core of its own: its work after it has sent a sample (the plant step, the batches) then runs
 # beside the controller's, not before it. Each process stays on its core: across two cores the

@@ -6,12 +6,10 @@ from __future__ import annotations
 import gc
 import os
 
-from support.isolation import DESK_RUN, DOMAIN_ID, LOG_DIR, node_echo  # first: before rclpy anywhere
+from support.isolation import DOMAIN_ID, LOG_DIR, node_echo  # first: before rclpy anywhere
 
 import pytest  # noqa: E402
 
-# the desk's browser tests only with HYD_TEST_DESK=1 (support/isolation.py says why)
-collect_ignore = [] if DESK_RUN else ["graph/test_control_desk.py"]
 
 
 def pytest_report_header(config):

@@ -1,7 +1,7 @@
 """Control desk figures (issue 14): the whole graph in real time with the desk and one headless
 Chromium on it, as an operator would have it open.
 
-    test/bench/run.sh bench_desk.py [--clicks 10] [--screenshot log/desk.png] [--short]
+    test/bench/run.sh bench_desk.py [--clicks 10] [--screenshot log/desk.png] [--paced] [--short]
 
 Prints: click -> latched state [ms] (the page's clock at the click, this machine's at the state
 message) over --clicks all-stops, each reset from the page; a browser killed and one frozen
@@ -9,8 +9,10 @@ while holding a jog -> the manual command's 0 V [ms]; the frames per second the 
 its ms per frame; the desk's CPU share (its process's CPU time over the wall time, one browser,
 the loop at 1 kHz); the tracking accuracy of the controller's test set run with the desk and the
 browser open (max |e| of the true position, against the 0.1 mm requirement). --screenshot saves
-the page during a run (the README's picture). --short: one click, one trajectory, a killed browser
-only, no screenshot unless asked (the default test run checks the script works; its figures are not judged there).
+the page during a run (the README's picture). --paced: the graph in lockstep paced to real time instead (as the desk's tests run it: a stall of
+the machine slows the simulated rig instead of tripping a watchdog). --short: paced, one click, one
+trajectory, a killed browser only, no screenshot unless asked (the default test run checks the
+script works; its figures are not judged there).
 """
 from __future__ import annotations
 
@@ -72,6 +74,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clicks", type=int, default=10)
     ap.add_argument("--screenshot", default="")
+    ap.add_argument("--paced", action="store_true",
+                    help="lockstep paced to real time in place of real time")
     ap.add_argument("--short", action="store_true")
     opts = ap.parse_args()
     problem = browser.missing()
@@ -87,7 +91,8 @@ def main() -> int:
 
     rclpy.init()
     try:
-        with desk_watch.desk_rig("bench_desk", page_timeout=30.0) as rig:
+        paced = opts.paced or opts.short
+        with desk_watch.desk_rig("bench_desk", page_timeout=30.0, paced=paced) as rig:
             return measure(rig, opts, names, traj, clicks)
     finally:
         rclpy.try_shutdown()
@@ -97,7 +102,8 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
     """The figures on a running DeskRig, printed; 0."""
     procs, session, watcher, page, url = rig.procs, rig.session, rig.watcher, rig.page, rig.url
     page.wait_for(lambda: page.text("safety-state") == "mode 1", 30, "mode 1")
-    print(f"bench_desk: graph in real time + desk + 1 headless chromium ({url})", flush=True)
+    graph = "lockstep paced to real time" if opts.paced or opts.short else "real time"
+    print(f"bench_desk: graph in {graph} + desk + 1 headless chromium ({url})", flush=True)
 
     # the tracking runs, with the page following them; the desk's CPU meanwhile
     desk_pid = procs["control_desk"].proc.pid
@@ -160,7 +166,7 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
           f"{chain_share * 100:.0f} % of it over the runs (past {RT_SHARE_LIMIT * 100:.0f} % in "
           f"any second the kernel stops them ~50 ms: README, Real time)")
     print(f"tracking with the desk open: max |e| {worst * 1e6:.1f} um over {len(names)} "
-          f"trajectories (requirement {REQUIREMENT * 1e6:.0f} um)")
+          f"trajectories (requirement {REQUIREMENT * 1e6:.0f} um; {graph})")
     return 0
 
 

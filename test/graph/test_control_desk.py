@@ -1,5 +1,8 @@
 """The operator's control desk in a real browser (issue 14): headless Chromium driven by selenium
-against the desk node and the simulated graph in real time, over real DDS.
+against the desk node and the simulated graph, over real DDS -- in lockstep paced to real time
+(the loop at its real-time scheduling, as in real time, but a stall of this machine slows the
+simulated rig instead of tripping its watchdogs: what is under test here is the desk; the loop's
+real time with the desk and a browser open is bench_desk.py's figure).
 
 What an operator does at the desk, and what the rig does in answer: the plots follow the graph
 (the page's values are the topic's), a click on all-stop latches the selector within 100 ms of
@@ -29,7 +32,7 @@ JOG_V = 3.0
 def desk(ros):
     problem = browser.missing()
     assert not problem, problem
-    with desk_watch.desk_rig("desk_session", node_echo()) as r:
+    with desk_watch.desk_rig("desk_session", node_echo(), paced=True) as r:
         yield r.group, r.session, r.watcher, r.page, r.url, r.procs["control_desk"]
 
 
@@ -57,11 +60,14 @@ def test_page_loads_and_its_values_are_the_topic_s(desk):
     # the error chart's band is the requirement the desk serves (hyd_msgs_util's, not the page's own)
     band = page.js("return [charts[1].data[2][799], charts[1].data[3][799]]")
     assert band == [pytest.approx(REQUIREMENT * 1e6), pytest.approx(-REQUIREMENT * 1e6)], band
-    # the charts themselves follow: their newest bucket moves on with the rig's time
-    end1 = page.js("return charts[0].data[0][799]")
+    # the charts themselves follow: their newest bucket moves on with the rig's time (the
+    # topic's: the paced rig runs slower than the wall clock while the machine cannot keep up)
+    end1, rig1 = page.js("return charts[0].data[0][799]"), watcher.x[-1][0] * 1e-9
     time.sleep(1.0)
-    end2 = page.js("return charts[0].data[0][799]")
-    assert end2 > end1 + 0.5, f"the charts' time axis went {end1} -> {end2} s in 1 s"
+    end2, rig2 = page.js("return charts[0].data[0][799]"), watcher.x[-1][0] * 1e-9
+    assert rig2 - rig1 > 0.2, f"the rig's time went {rig1} -> {rig2} s in 1 s"
+    assert end2 - end1 > 0.5 * (rig2 - rig1), \
+        f"the charts' time axis went {end1} -> {end2} s while the rig's went {rig1} -> {rig2} s"
     stats = page.js("return window.deskStats") or {}
     print(f"\n  desk page: x {x_page:.3f} mm (topic {x_topic:.4f} mm), plots "
           f"{stats.get('fps', 0):.1f} frames/s drawn, {stats.get('drawMs') or 0:.1f} ms each, "
@@ -192,9 +198,13 @@ def test_manual_jog_moves_the_piston_and_a_give_back_that_is_not_bumpless_is_ref
     # held at +3 V (the page's own repeats, no pointer on the button), give back: refused
     page.js("startJog(1, document.getElementById('jog-plus'))")
     watcher.wait(lambda: watcher.manual and watcher.manual[-1][2] == JOG_V, 2.0, "the held jog")
-    page.el("give-back").click()
+    # the button's own click, the pointer left where it is: moved onto it, the pointer left the
+    # jog button, and the page let go of the jog (pointerleave) -- a give-back at 0 V then, refused
+    # or not by what the controller happened to command (+0.57 V and +2.03 V seen)
+    page.js("document.getElementById('give-back').click()")
     page.wait_for(lambda: "not bumpless" in page.text("manual-reply"), 5, "the refusal")
     assert "refused" in page.el("manual-reply").get_attribute("class")
+    assert f"manual {JOG_V:+.2f} V" in page.text("manual-reply"), page.text("manual-reply")
     page.js("stopJog()")
     watcher.wait(lambda: watcher.manual[-1][2] == 0.0, 1.0, "0 V after the release")
     assert watcher.state().get("manual") == "True"

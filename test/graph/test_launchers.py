@@ -26,6 +26,13 @@ def test_graph_variants():
     assert lock[0].params == {"lockstep": True}
     assert all(s.params["use_sim_time"] for s in lock[1:])
     assert all("realtime.thread_priority" not in s.params for s in graph_nodes())
+    paced = {s.executable: s.params for s in graph_nodes(lockstep=True, paced=True)}
+    assert paced["simulator"]["lockstep_speed"] == 1.0
+    assert [e for e, p in paced.items() if p.get("realtime.paced_lockstep")] == [
+        "simulator", "selector", "controller"]          # the loop's processes, not the reference
+    assert graph_nodes(lockstep=True, composed=True, paced=True)[0].args == ("--lockstep", "--paced")
+    with pytest.raises(GraphError, match="needs lockstep"):
+        graph_nodes(paced=True)
     with pytest.raises(GraphError, match="unknown controller"):
         graph_nodes(controller="lqr")
     with pytest.raises(GraphError, match="composed"):

@@ -7,7 +7,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from support.isolation import DESK_RUN
 
 BENCH = Path(__file__).resolve().parents[1] / "bench"
 
@@ -21,17 +20,14 @@ CASES = {
                                    "p99 ratio from stamp"]),
     "relay_vs_linear.py": (["--plot", "{tmp}/relay.png"], ["sweep: 1 positions", "plot:"]),
     "soak.py": (["--out", "{tmp}/soak"], ["0 dropped", "soak: ok"]),
+    "bench_desk.py": ([], ["click -> latched state", "manual 0 V: killed", "desk CPU share",
+                           "tracking with the desk open"]),
 }
-OPT_IN = {"bench_desk.py": ([], ["click -> latched state", "manual 0 V: killed", "desk CPU share",
-                                 "tracking with the desk open"])}
-"""Run in their short mode only with HYD_TEST_DESK=1 (support/isolation.py says why)."""
-if DESK_RUN:
-    CASES.update(OPT_IN)
 
 
 def test_every_bench_script_has_a_case():
     assert sorted(p.name for p in BENCH.glob("*.py") if p.name != "bench_rt.py") == \
-        sorted({**CASES, **OPT_IN})
+        sorted(CASES)
 
 
 @pytest.mark.parametrize("script", sorted(CASES))

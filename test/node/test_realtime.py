@@ -12,7 +12,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from hyd_msgs_util import contract
 from hyd_msgs_util.launcher import find_executable
-from hyd_msgs_util.realtime import scheduling_of, thread_ids
+from hyd_msgs_util.realtime import scheduling_of, spins, thread_ids
 
 PROBE = r"""
 import ctypes, json, os, sys, threading, time
@@ -134,6 +134,19 @@ def test_a_loop_node_paced_by_a_lockstep_simulator_stays_at_the_normal_priority(
     assert tids and all(scheduling_of(t) == (os.SCHED_OTHER, 0) for t in tids)
     assert all(sorted(os.sched_getaffinity(t)) == sorted(os.sched_getaffinity(0)) for t in tids)
     assert locked_bytes(sel.proc.pid) == 0
+
+
+def test_a_loop_node_in_a_lockstep_paced_to_real_time_keeps_its_real_time_scheduling(processes, probe):
+    """The same selector on use_sim_time with realtime.paced_lockstep (the launchers' --paced):
+    raised to config/realtime.yaml's SCHED_FIFO 50 on its CPU, as in real time."""
+    from hyd_msgs_util.launcher import param_args
+    sel = processes.start("hyd_io_bridge", "selector",
+                          param_args({"use_sim_time": True, "realtime.paced_lockstep": True}))
+    probe.spin_until(lambda: "real time:" in sel.output(), 30.0,
+                     "the selector up and its scheduling in the log")
+    assert "lockstep: normal scheduling" not in sel.output()
+    tids = [t for t in thread_ids(sel.proc.pid) if not spins(t, sel.proc.pid)]
+    assert tids and all(scheduling_of(t) == (os.SCHED_FIFO, 50) for t in tids)
 
 
 def test_priority_out_of_range_is_a_programming_error():

@@ -93,6 +93,25 @@ def test_lockstep_command_in_sample_out(probe, processes):
     assert truth["v"] == pytest.approx(6.36e-3, rel=0.03)
 
 
+def test_paced_lockstep_runs_no_faster_than_its_speed(probe, processes):
+    """lockstep_speed 0.25: 200 periods answered as fast as the probe can take no less than
+    199 x 4 ms of wall time less the lag the pacer may catch up (0.746 s; unpaced they took
+    0.27 s here); the stamps stay one period apart."""
+    import time
+    from hyd_plant_sim.lockstep_pacer import CATCH_UP_S
+    start_sim(processes, lockstep=True, lockstep_speed=0.25)
+    rig = Rig(probe)
+    rig.answer(0.0, 5)
+    t0 = time.monotonic()
+    seen = rig.answer(0.0, 200)
+    wall = time.monotonic() - t0
+    stamps = [s.stamp_ns for s in seen]
+    assert all(b - a == PERIOD_NS for a, b in zip(stamps, stamps[1:]))
+    least = 199 * PERIOD_NS * 1e-9 / 0.25 - CATCH_UP_S
+    assert wall >= least, f"200 paced periods in {wall:.3f} s"
+    print(f"\n  200 periods at lockstep_speed 0.25: {wall:.3f} s of wall time (at least {least})")
+
+
 def test_bad_commands_refused_last_valid_holds(probe, processes):
     start_sim(processes, lockstep=True)
     rig = Rig(probe)

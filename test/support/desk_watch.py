@@ -30,8 +30,8 @@ from .rig_testing import every_message
 
 @dataclass
 class DeskRig:
-    """The simulated graph in real time with the control desk, a session on it (50 bar, mode 1),
-    a Watcher and one browser showing the desk page."""
+    """The simulated graph (in real time, or paced lockstep) with the control desk, a session on
+    it (50 bar, mode 1), a Watcher and one browser showing the desk page."""
     group: ProcessGroup
     procs: dict[str, NodeProcess]     # by executable
     session: RigSession
@@ -41,9 +41,11 @@ class DeskRig:
 
 
 @contextlib.contextmanager
-def desk_rig(session_name: str, echo=None, page_timeout: float = 20.0):
+def desk_rig(session_name: str, echo=None, page_timeout: float = 20.0, paced: bool = False):
     """A DeskRig, up once the page shows the selector's mode (within `page_timeout` [s]);
-    everything stopped afterwards.
+    everything stopped afterwards. `paced`: the graph in lockstep paced to real time (the
+    simulated rig never faster than the wall clock, and slower for as long as the machine is:
+    nothing of the loop trips on a stall) in place of real time.
 
     The browser starts with the rig idle (mode 2), the session selects mode 1 after it: a
     starting Chromium (a dozen processes at the normal priority) once held the loop's core for
@@ -51,7 +53,7 @@ def desk_rig(session_name: str, echo=None, page_timeout: float = 20.0):
     the first test, as it is meant to on a rig whose controller falls silent that long."""
     group = ProcessGroup(env=dict(os.environ), echo=echo)
     procs = {s.executable: start_node(group, s)
-             for s in graph_nodes(lockstep=False, desk_params={"desk.port": 0})}
+             for s in graph_nodes(lockstep=paced, paced=paced, desk_params={"desk.port": 0})}
     session = RigSession(session_name)
     watcher = page = None
     try:

@@ -19,12 +19,6 @@ os.environ.pop("HYD_RIG_CONFIG_DIR", None)
 
 FULL_RUN = os.environ.get("HYD_TEST_FULL") == "1"
 """HYD_TEST_FULL=1: the sets the default run leaves out for its time budget run too."""
-DESK_RUN = os.environ.get("HYD_TEST_DESK") == "1"
-"""HYD_TEST_DESK=1: the control desk's browser tests and its benchmark's short mode run too. Out
-of the default run for now (issue 14 is open on it): alone they pass; in a full fresh-clone run
-here the graph in real time beside the desk and two headless browsers stalled past the selector's
-50 ms watchdog (61 ms, 54 ms: latched before the all-stop, jog and dead-man tests and in
-bench_desk) -- the loop does not keep real time on two cores with the desk's browsers open."""
 
 
 def node_echo():

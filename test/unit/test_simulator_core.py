@@ -6,6 +6,7 @@ import pytest
 from hyd_msgs_util.config_files import read_defaults
 from hyd_msgs_util.selector_state import UNHEARD, SelectorState
 from hyd_msgs_util.valve_modes import default_mode_table
+from hyd_plant_sim.lockstep_pacer import CATCH_UP_S, LockstepPacer
 from hyd_plant_sim.realtime_stepper import MAX_CATCH_UP, PHASE_TICKS, RealTimeStepper
 from hyd_msgs_util.selector_state import SelectorWatch
 from hyd_plant_sim.rig_edge import ActuatorEdge
@@ -151,3 +152,48 @@ def test_moving_parameters_only_while_the_selector_holds_the_rig():
 def test_inconsistent_values_are_refused_with_the_reason(change, words):
     assert values_problem(VALUES) == ""
     assert words in values_problem({**VALUES, **change})
+
+
+def test_a_paced_lockstep_waits_out_each_period_of_wall_time():
+    pacer = LockstepPacer(1e-3, 1.0)
+    assert pacer.delay_s(10.0) == 0.0                          # the first goes at once
+    assert pacer.delay_s(10.0002) == pytest.approx(0.0008)     # answered in 0.2 ms: wait 0.8
+    assert pacer.delay_s(10.0045) == 0.0                       # 2.5 ms late: at once, and
+    assert pacer.delay_s(10.0046) == 0.0                       # no wait while the lag is
+    assert pacer.delay_s(10.0047) == 0.0                       # caught up ...
+    assert pacer.delay_s(10.0048) == pytest.approx(0.0002)     # ... then on the grid again
+    assert pacer.given_up_s == 0.0
+
+
+def test_at_half_speed_a_period_takes_two_of_wall_time():
+    pacer = LockstepPacer(1e-3, 0.5)
+    pacer.delay_s(0.0)
+    assert pacer.delay_s(0.0) == pytest.approx(0.002)
+
+
+def test_a_long_stall_is_given_up_beyond_the_catch_up_and_never_rushed():
+    pacer = LockstepPacer(1e-3, 1.0)
+    pacer.delay_s(0.0)
+    assert pacer.delay_s(1.0) == 0.0                           # stalled 1 s
+    assert pacer.given_up_s == pytest.approx(1.0 - 1e-3 - CATCH_UP_S)
+    # of the lag, CATCH_UP_S is made up by answering at once; then one period each again
+    sent = 0
+    while pacer.delay_s(1.0) == 0.0:
+        sent += 1
+    assert sent == round(CATCH_UP_S / 1e-3)
+
+
+def test_unpaced_never_waits_and_a_restart_sends_at_once():
+    free = LockstepPacer(1e-3, 0.0)
+    assert not free.paced and free.delay_s(0.0) == 0.0 and free.delay_s(0.0) == 0.0
+    pacer = LockstepPacer(1e-3, 1.0)
+    pacer.delay_s(0.0)
+    pacer.restart()
+    assert pacer.delay_s(0.0) == 0.0
+
+
+@pytest.mark.parametrize("period,speed", [(0.0, 1.0), (1e-3, -1.0), (1e-3, float("nan")),
+                                          (float("inf"), 1.0)])
+def test_a_pacer_refuses_what_cannot_pace(period, speed):
+    with pytest.raises(ValueError):
+        LockstepPacer(period, speed)

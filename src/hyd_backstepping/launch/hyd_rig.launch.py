@@ -1,6 +1,6 @@
 """The hyd-rig graph for native ROS 2 Jazzy installs (colcon build + `source install/setup.bash`):
 
-    ros2 launch hyd_backstepping hyd_rig.launch.py [lockstep:=true] [virtual_rig:=true]
+    ros2 launch hyd_backstepping hyd_rig.launch.py [lockstep:=true [paced:=true]] [virtual_rig:=true]
         [composed:=true] [controller:=backstepping|pid|identification] [record:=<dir>]
         [desk:=true]
         [params_file:=<your overrides.yaml>] [config_dir:=<dir with config/*.yaml>]
@@ -21,6 +21,7 @@ from hyd_backstepping.graph.spec import graph_nodes
 
 ARGUMENTS = {
     "lockstep": ("false", "simulated time: the plant advances one period per command"),
+    "paced": ("false", "with lockstep: the simulated rig no faster than real time"),
     "virtual_rig": ("false", "the plant behind Modbus TCP and the I/O bridge (the real rig's path)"),
     "composed": ("false", "simulator, reference and controller in one process"),
     "controller": ("backstepping", "backstepping, pid or identification"),
@@ -45,7 +46,8 @@ def _nodes(context):
     specs = graph_nodes(lockstep=_flag(arg["lockstep"]), composed=_flag(arg["composed"]),
                         virtual_rig=_flag(arg["virtual_rig"]), controller=arg["controller"],
                         recorder_params={"output_dir": record, "prefix": "graph"} if record else None,
-                        desk_params={} if _flag(arg["desk"]) else None)
+                        desk_params={} if _flag(arg["desk"]) else None,
+                        paced=_flag(arg["paced"]))
     actions = []
     if arg["config_dir"]:
         actions.append(SetEnvironmentVariable("HYD_RIG_CONFIG_DIR", arg["config_dir"]))

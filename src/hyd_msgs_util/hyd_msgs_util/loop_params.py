@@ -16,6 +16,7 @@ REALTIME_CONFIG = "realtime.yaml"
 PRIORITY = "realtime.thread_priority"
 LOCK_MEMORY = "realtime.lock_memory"
 CPU_AFFINITY = "realtime.cpu_affinity"
+PACED_LOCKSTEP = "realtime.paced_lockstep"
 
 NICE_DEF = ParamDef("nice", "niceness of every thread of this process (negative: ahead of a "
                     "browser or other work on a contested CPU, never ahead of the loop's "
@@ -33,4 +34,7 @@ REALTIME_DEFS = (
     ParamDef(CPU_AFFINITY, "CPUs this loop process runs on once it is up (negative: counted from "
              "the last CPU, -1 = the last; list every CPU to leave it free)", read_only=True,
              kind=list, item=int),
+    ParamDef(PACED_LOCKSTEP, "the graph runs in lockstep paced to real time (the simulator's "
+             "lockstep_speed 1): keep the real-time scheduling on simulated time too",
+             read_only=True, kind=bool),
 )

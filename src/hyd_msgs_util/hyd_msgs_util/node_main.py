@@ -35,7 +35,7 @@ from rclpy.task import Future
 
 from .config_files import ConfigError
 from .realtime import freeze_heap, locked_now, raise_to_realtime
-from .loop_params import CPU_AFFINITY, LOCK_MEMORY, PRIORITY
+from .loop_params import CPU_AFFINITY, LOCK_MEMORY, PACED_LOCKSTEP, PRIORITY
 from .rig_errors import StartupError
 
 EXIT_OK = 0
@@ -110,11 +110,17 @@ def spin_until_shutdown(executor: Executor, done=None,
 
 
 def paced_by_the_simulator(node: Node) -> bool:
-    """True for a node whose loop a lockstep simulator paces (its `lockstep` or `use_sim_time`
-    parameter set): it has no real time to keep, and at SCHED_FIFO a flat-out lockstep loop
-    starves everything else -- seen: on two cores a test process's service reply waited > 20 s
-    behind a lockstep simulator and selector at priority 50 -- and runs slower on one core than
-    at the normal priority (10 s of rig time in 7.8 s against 6.1-7.0 s)."""
+    """True for a node whose loop a lockstep simulator paces as fast as the graph answers (its
+    `lockstep` or `use_sim_time` parameter set, and not `realtime.paced_lockstep`): it has no
+    real time to keep, and at SCHED_FIFO a flat-out lockstep loop starves everything else --
+    seen: on two cores a test process's service reply waited > 20 s behind a lockstep simulator
+    and selector at priority 50 -- and runs slower on one core than at the normal priority (10 s
+    of rig time in 7.8 s against 6.1-7.0 s). A lockstep paced to real time
+    (`realtime.paced_lockstep`) spends what real time spends, and keeps its scheduling: at the
+    normal priority, beside a browser and the desk (SCHED_FIFO 10), its rig ran at 0.45 of real
+    time."""
+    if node.has_parameter(PACED_LOCKSTEP) and node.get_parameter(PACED_LOCKSTEP).value is True:
+        return False
     return any(node.has_parameter(p) and node.get_parameter(p).value is True
                for p in ("lockstep", "use_sim_time"))
 

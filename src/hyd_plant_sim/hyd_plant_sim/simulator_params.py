@@ -37,6 +37,9 @@ SIM_PARAM_DEFS: tuple[ParamDef, ...] = (
              read_only=True, kind=bool),
     ParamDef("lockstep_resend_s", "lockstep: re-send the current sample after this long unanswered",
              "s", 0.01, 10.0),
+    ParamDef("lockstep_speed", "lockstep: at most this many simulated seconds per wall second "
+             "(1: paced to real time; 0: as fast as the graph answers)", "", 0.0, 100.0,
+             read_only=True),
     ParamDef("substeps", "integrator steps per period", "", 1, 100, read_only=True, kind=int),
     ParamDef("actuator_timeout_s", "real time: no valid pump command for this long -> 0 V and "
              "mode 2 until the next one (a few selector watchdog periods)", "s", 0.01, 0.5,

@@ -5,7 +5,8 @@ samples (DDS topics: simulator_node.py; a Modbus server: hyd_io_bridge.virtual_r
 - the parameters (simulator_params: names, defaults, ranges, read-only-ness, their checks, and
   rule 7's guard of MOVES_THE_RIG);
 - the core: a RigSimulator, its RealTimeStepper (real time: a wall-clock timer at `rate_hz`) and
-  its ActuatorEdge (rule 3: the pump command's age, judged every tick; the node feeds it);
+  its ActuatorEdge (rule 3: the pump command's age, judged every tick; the node feeds it), and
+  in lockstep its LockstepPacer (`lockstep_speed`: paced to real time, or as fast as answered);
 - the selector's state from /hyd/safety/state (rig_edge.SelectorWatch) and the reset service
   /hyd/sim/reset, refused unless the selector holds the rig;
 - the true state in batches on /hyd/sim/ground_truth (if `publish_ground_truth`) and the
@@ -33,6 +34,7 @@ from hyd_msgs_util.series_publisher import SeriesPublisher
 from hyd_msgs_util.units import PA_PER_BAR, S_PER_NS
 from hyd_msgs_util.valve_modes import ALL_STOP_MODE
 
+from .lockstep_pacer import LockstepPacer
 from .plant_model import STATE_NAMES
 from .realtime_stepper import RealTimeStepper
 from .rig_edge import ActuatorEdge
@@ -63,6 +65,8 @@ class SimulatedRig:
         self.sim = make_simulator(v)
         self.sim.reset(origin_ns=self._origin())
         self.stepper = RealTimeStepper(self.sim)
+        self.pacer = LockstepPacer(self.period_ns * 1e-9,
+                                   v["lockstep_speed"] if self.lockstep else 0.0)
         self.edge = ActuatorEdge(self.sim, v["actuator_timeout_s"],
                                  self.sim.modes.mode(ALL_STOP_MODE).pattern)
         self.truth_batch = (SeriesPublisher(node, contract.GROUND_TRUTH, STATE_NAMES, self.period_ns)
@@ -77,6 +81,7 @@ class SimulatedRig:
         self.resends = 0          # lockstep: samples sent again unanswered (the node counts)
         self.stale_commands = 0   # lockstep: commands answering another sample (the node counts)
         self.last_publish_wall = time.monotonic()
+        self._paced_stamp_ns: Optional[int] = None
         self._diag_steps = 0
         self._diag_wall = time.monotonic()
         if not self.lockstep:
@@ -128,6 +133,13 @@ class SimulatedRig:
         """Send a sample out: the node's way (`emit`), then its true state."""
         if not self.node.context.ok():
             return  # shutting down (a signal): publishers are going away
+        if self.pacer.paced and sample.stamp_ns != self._paced_stamp_ns:
+            # paced lockstep: a new sample no sooner than its period of wall time after the
+            # last (a re-send of the same sample goes at once)
+            self._paced_stamp_ns = sample.stamp_ns
+            delay = self.pacer.delay_s(time.monotonic())
+            if delay > 0.0:
+                time.sleep(delay)
         self._emit(sample)
         if self.truth_batch is not None:
             self.truth_batch.add(sample.stamp_ns, self.sim.truth())
@@ -156,6 +168,8 @@ class SimulatedRig:
                 return response
             self.sim.reset(origin_ns=self._origin())
             if self.lockstep:
+                self.pacer.restart()
+                self._paced_stamp_ns = None
                 self.publish(self.sim.last_sample)  # restarts the loop
             else:
                 self.stepper.rephase()  # the reset state goes out on the timer's phase
@@ -208,6 +222,7 @@ class SimulatedRig:
             "refused_valves": c.refused["valves"], "refused_load": c.refused["load"],
             "last_refusal": c.last_refusal,
             "lockstep_resends": self.resends, "lockstep_stale_commands": self.stale_commands,
+            "lockstep_lag_given_up_s": self.pacer.given_up_s,
             "late_periods_caught_up": self.stepper.catch_ups,
             "periods_slipped": self.stepper.slipped,
             "actuator_timeout_active": age.timed_out, "actuator_timeouts": age.count,

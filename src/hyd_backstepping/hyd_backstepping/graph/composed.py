@@ -1,13 +1,13 @@
 """Composed mode: several hyd-rig nodes in one process and one executor.
 
-    ros2 run hyd_backstepping composed [--lockstep] [--nodes simulator reference controller]
+    ros2 run hyd_backstepping composed [--lockstep [--paced]] [--nodes simulator reference controller]
 
 rclpy pays per message and per process: on a 2-core machine a graph of 1 kHz nodes, one process
 each, is CPU-bound (README, Benchmarks). Composed, the nodes are the same classes with the same
 parameters, topics and services as when run alone -- only the process is shared, so the graph's
 contract does not change. Once up, the process raises itself to real time as any loop process
 does (config/realtime.yaml). `--lockstep` runs the simulator in lockstep and the other nodes on its
-/clock. Without the selector in `--nodes`, the controller's output is remapped straight to the
+/clock, `--paced` with it no faster than real time. Without the selector in `--nodes`, the controller's output is remapped straight to the
 actuator topic (a bench set-up without the safety gate). Stops cleanly on SIGINT and SIGTERM.
 """
 from __future__ import annotations
@@ -25,20 +25,27 @@ from hyd_msgs_util.node_main import (EXIT_CONFIG, EXIT_OK, init_with_signal_stop
                                     raise_when_up, spin_until_shutdown)
 from hyd_msgs_util.rig_errors import StartupError
 
+from hyd_backstepping.graph.spec import PACED_SPEED
+
 NODES = ("simulator", "selector", "reference", "controller")
 
 
-def _factories(lockstep: bool, without_selector: bool) -> dict[str, Callable[[], rclpy.node.Node]]:
+def _factories(lockstep: bool, without_selector: bool,
+               paced: bool = False) -> dict[str, Callable[[], rclpy.node.Node]]:
     from hyd_io_bridge.selector_node import SelectorNode
     from hyd_plant_sim.simulator_node import SimulatorNode
 
     from hyd_backstepping.nodes.controller_node import ControllerNode
     from hyd_backstepping.nodes.reference_node import ReferenceNode
-    sim_time = [Parameter("use_sim_time", value=lockstep)]
+    sim_time = [Parameter("use_sim_time", value=lockstep),
+                *([Parameter("realtime.paced_lockstep", value=True)] if paced else [])]
     remap = [] if not without_selector else [
         "--ros-args", "-r", f"{contract.CONTROL_COMMAND.name}:={contract.PUMP_VOLTAGE.name}"]
     return {
-        "simulator": lambda: SimulatorNode(parameter_overrides=[Parameter("lockstep", value=lockstep)]),
+        "simulator": lambda: SimulatorNode(parameter_overrides=[
+            Parameter("lockstep", value=lockstep),
+            *([Parameter("lockstep_speed", value=PACED_SPEED),
+               Parameter("realtime.paced_lockstep", value=True)] if paced else [])]),
         "selector": lambda: SelectorNode(parameter_overrides=sim_time),
         "reference": lambda: ReferenceNode(parameter_overrides=sim_time),
         "controller": lambda: ControllerNode(parameter_overrides=sim_time, cli_args=remap),
@@ -51,13 +58,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     own = argv[:len(argv) - len(ros_args)]
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lockstep", action="store_true")
+    parser.add_argument("--paced", action="store_true",
+                        help="with --lockstep: the simulated rig no faster than real time")
     parser.add_argument("--nodes", nargs="+", choices=NODES, default=list(NODES))
     opts = parser.parse_args(own)
     init_with_signal_stop(["composed", *ros_args])
     nodes = []
     code = EXIT_OK
     try:
-        factories = _factories(opts.lockstep, "selector" not in opts.nodes)
+        if opts.paced and not opts.lockstep:
+            parser.error("--paced needs --lockstep")
+        factories = _factories(opts.lockstep, "selector" not in opts.nodes, opts.paced)
         executor = make_executor()
         for name in opts.nodes:
             node = factories[name]()

@@ -1,6 +1,6 @@
 """The process launcher: start the whole hyd-rig graph and keep it running until Ctrl-C.
 
-    ros2 run hyd_backstepping graph [--lockstep] [--virtual-rig] [--composed]
+    ros2 run hyd_backstepping graph [--lockstep [--paced]] [--virtual-rig] [--composed]
                                     [--controller backstepping|pid|identification] [--record DIR]
                                     [--desk] [--desk-port PORT]
 
@@ -58,12 +58,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if opts.desk or opts.desk_port is not None:
             desk = {} if opts.desk_port is None else {"desk.port": opts.desk_port}
         specs = graph_nodes(opts.lockstep, opts.composed, opts.virtual_rig, opts.controller,
-                            recorder_params=recorder, desk_params=desk)
+                            recorder_params=recorder, desk_params=desk, paced=opts.paced)
     except GraphError as exc:
         print(f"graph: {exc}", file=sys.stderr, flush=True)
         return 2
     print(f"graph: {', '.join(s.executable for s in specs)}; "
-          f"{'lockstep' if opts.lockstep else 'real time'}; "
+          f"{('paced lockstep' if opts.paced else 'lockstep') if opts.lockstep else 'real time'}; "
           f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}; Ctrl-C stops all", flush=True)
     code = 0
     group = ProcessGroup(env=env)

@@ -18,6 +18,10 @@ CONTROLLERS = {"backstepping": "controller", "pid": "pid_controller",
 /hyd/control/pump_voltage)."""
 
 
+PACED_SPEED = 1.0
+"""A paced lockstep rig's `lockstep_speed`: real time at most."""
+
+
 class GraphError(ValueError):
     """A graph variant that cannot be built (unknown controller, impossible combination)."""
 
@@ -40,7 +44,7 @@ class NodeSpec:
 def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: bool = False,
                 controller: str = "backstepping", controller_params: Optional[dict] = None,
                 recorder_params: Optional[dict] = None,
-                desk_params: Optional[dict] = None) -> list[NodeSpec]:
+                desk_params: Optional[dict] = None, paced: bool = False) -> list[NodeSpec]:
     """The nodes of one graph variant, in start order.
 
     Simulator (or `virtual_rig`: the plant behind a Modbus TCP server and the I/O bridge in front
@@ -50,9 +54,13 @@ def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: boo
     relay identification needs no reference node). `recorder_params`: record the run (the
     recorder starts first, so that it has matched the publishers before anything moves).
     `desk_params`: the operator's control desk too (last: it only requests, through the
-    selector and the other nodes' services)."""
+    selector and the other nodes' services). `paced` (lockstep only): the simulated rig moves
+    no faster than real time (its `lockstep_speed` 1; hyd_plant_sim.lockstep_pacer) -- what an
+    operator at the desk wants of a rig simulated on a PC that cannot keep real time."""
     if controller not in CONTROLLERS:
         raise GraphError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
+    if paced and not lockstep:
+        raise GraphError("paced is a lockstep graph's pacing: it needs lockstep")
     if composed and (controller != "backstepping" or virtual_rig):
         raise GraphError("the composed graph runs the simulator and the backstepping controller only")
     nodes: list[NodeSpec] = []
@@ -62,28 +70,34 @@ def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: boo
                                                      dict(desk_params))]
     if composed:
         nodes.append(NodeSpec("hyd_backstepping", "composed", {},
-                              ("--lockstep",) if lockstep else ()))
+                              ("--lockstep",) * lockstep + ("--paced",) * paced))
         return nodes + desk
     sim_time = {"use_sim_time": lockstep}
+    # paced: the loop's processes keep their real-time scheduling (realtime.paced_lockstep)
+    keep_rt = {"realtime.paced_lockstep": True} if paced else {}
+    loop = {**sim_time, **keep_rt}
+    rig = {"lockstep": lockstep, **keep_rt, **({"lockstep_speed": PACED_SPEED} if paced else {})}
     if virtual_rig:
-        nodes.append(NodeSpec("hyd_io_bridge", "virtual_rig", {"lockstep": lockstep}))
-        nodes.append(NodeSpec("hyd_io_bridge", "io_bridge", {"lockstep": lockstep}))
+        nodes.append(NodeSpec("hyd_io_bridge", "virtual_rig", rig))
+        nodes.append(NodeSpec("hyd_io_bridge", "io_bridge", {"lockstep": lockstep, **keep_rt}))
     else:
-        nodes.append(NodeSpec("hyd_plant_sim", "simulator", {"lockstep": lockstep}))
-    nodes.append(NodeSpec("hyd_io_bridge", "selector", sim_time))
+        nodes.append(NodeSpec("hyd_plant_sim", "simulator", rig))
+    nodes.append(NodeSpec("hyd_io_bridge", "selector", loop))
     if controller != "identification":
         nodes.append(NodeSpec("hyd_backstepping", "reference", sim_time))
-    nodes.append(controller_spec(lockstep, controller, controller_params))
+    nodes.append(controller_spec(lockstep, controller, controller_params, paced))
     return nodes + desk
 
 
 def controller_spec(lockstep: bool, controller: str = "backstepping",
-                    params: Optional[dict] = None) -> NodeSpec:
-    """One controller node (a key of CONTROLLERS) with `params` overriding its defaults."""
+                    params: Optional[dict] = None, paced: bool = False) -> NodeSpec:
+    """One controller node (a key of CONTROLLERS) with `params` overriding its defaults;
+    `paced`: in a lockstep graph paced to real time (it keeps its real-time scheduling)."""
     if controller not in CONTROLLERS:
         raise GraphError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
     return NodeSpec("hyd_backstepping", CONTROLLERS[controller],
-                    {"use_sim_time": lockstep, **(params or {})})
+                    {"use_sim_time": lockstep,
+                     **({"realtime.paced_lockstep": True} if paced else {}), **(params or {})})
 
 
 def with_params(specs: list[NodeSpec], executables: tuple[str, ...], **params: Any) -> list[NodeSpec]:

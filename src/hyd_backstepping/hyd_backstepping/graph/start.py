@@ -12,11 +12,12 @@ from hyd_backstepping.graph.spec import GraphError, NodeSpec, controller_spec, g
 
 def start_graph(group: ProcessGroup, lockstep: bool, composed: bool = False,
                 virtual_rig: bool = False, controller: str = "backstepping",
-                controller_params: Optional[dict] = None) -> None:
+                controller_params: Optional[dict] = None, paced: bool = False) -> None:
     """Start the graph variant `graph_spec.graph_nodes` defines (see there), one process per
     node, in its start order."""
     try:
-        specs = graph_nodes(lockstep, composed, virtual_rig, controller, controller_params)
+        specs = graph_nodes(lockstep, composed, virtual_rig, controller, controller_params,
+                            paced=paced)
     except GraphError as exc:
         raise LaunchError(str(exc)) from None
     for spec in specs:
@@ -24,9 +25,13 @@ def start_graph(group: ProcessGroup, lockstep: bool, composed: bool = False,
 
 
 def add_graph_arguments(parser: argparse.ArgumentParser) -> None:
-    """--lockstep, --virtual-rig, --composed: the graph variants every launcher offers."""
+    """--lockstep, --paced, --virtual-rig, --composed: the graph variants every launcher offers."""
     parser.add_argument("--lockstep", action="store_true",
                         help="simulated time: the plant advances one period per command")
+    parser.add_argument("--paced", action="store_true",
+                        help="with --lockstep: the simulated rig no faster than real time (an "
+                             "operator's rig on a PC without real-time rights: nothing trips "
+                             "on its stalls, the rig runs slower meanwhile)")
     parser.add_argument("--virtual-rig", action="store_true",
                         help="the plant behind Modbus TCP and the I/O bridge (the real rig's path)")
     parser.add_argument("--composed", action="store_true",

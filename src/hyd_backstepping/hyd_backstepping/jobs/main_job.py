@@ -132,7 +132,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         with ProcessGroup(env=env, echo=None if opts.quiet else sys.stdout) as group:
             recorder = _start_recorder(group, opts.bags) if opts.bags else None
-            start_graph(group, opts.lockstep, opts.composed, opts.virtual_rig)
+            start_graph(group, opts.lockstep, opts.composed, opts.virtual_rig, paced=opts.paced)
             session = RigSession("main_job")
             session.wait_for_graph()
             if recorder is not None:
