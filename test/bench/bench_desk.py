@@ -1,7 +1,8 @@
 """Control desk figures (issue 14): the whole graph in real time with the desk and one headless
 Chromium on it, as an operator would have it open.
 
-    test/bench/run.sh bench_desk.py [--clicks 10] [--screenshot log/desk.png] [--paced] [--short]
+    test/bench/run.sh bench_desk.py [--clicks 10] [--screenshot log/desk.png] [--paced] [--composed]
+                                    [--short]
 
 Prints: click -> latched state [ms] (the page's clock at the click, this machine's at the state
 message) over --clicks all-stops, each reset from the page; a browser killed and one frozen
@@ -12,7 +13,8 @@ browser open (max |e| of the true position, against the 0.1 mm requirement). --s
 the page during a run (the README's picture). --paced: the graph in lockstep paced to real time instead (as the desk's tests run it: a stall of
 the machine slows the simulated rig instead of tripping a watchdog). --short: paced, one click, one
 trajectory, a killed browser only, no screenshot unless asked (the default test run checks the
-script works; its figures are not judged there).
+script works; its figures are not judged there). --composed: the loop's nodes in one process (--short
+too, as the desk's tests run it).
 """
 from __future__ import annotations
 
@@ -76,6 +78,8 @@ def main() -> int:
     ap.add_argument("--screenshot", default="")
     ap.add_argument("--paced", action="store_true",
                     help="lockstep paced to real time in place of real time")
+    ap.add_argument("--composed", action="store_true",
+                    help="simulator, selector, reference and controller in one process")
     ap.add_argument("--short", action="store_true")
     opts = ap.parse_args()
     problem = browser.missing()
@@ -91,8 +95,9 @@ def main() -> int:
 
     rclpy.init()
     try:
-        paced = opts.paced or opts.short
-        with desk_watch.desk_rig("bench_desk", page_timeout=30.0, paced=paced) as rig:
+        paced, composed = opts.paced or opts.short, opts.composed or opts.short
+        with desk_watch.desk_rig("bench_desk", page_timeout=30.0, paced=paced,
+                                 composed=composed) as rig:
             return measure(rig, opts, names, traj, clicks)
     finally:
         rclpy.try_shutdown()
@@ -102,7 +107,8 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
     """The figures on a running DeskRig, printed; 0."""
     procs, session, watcher, page, url = rig.procs, rig.session, rig.watcher, rig.page, rig.url
     page.wait_for(lambda: page.text("safety-state") == "mode 1", 30, "mode 1")
-    graph = "lockstep paced to real time" if opts.paced or opts.short else "real time"
+    graph = ("lockstep paced to real time" if opts.paced or opts.short else "real time") + \
+        (", composed" if opts.composed or opts.short else "")
     print(f"bench_desk: graph in {graph} + desk + 1 headless chromium ({url})", flush=True)
 
     # the tracking runs, with the page following them; the desk's CPU meanwhile
@@ -141,7 +147,7 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
     for how in ["click", "key"] * max(1, clicks // 2) if clicks > 1 else ["click"]:
         session.ensure_running(reset=[StopCause.REQUEST])
         page.wait_for(lambda: page.text("safety-state") == "mode 1", 10, "mode 1")
-        latch.append(desk_watch.latch_latency(page, watcher, procs["selector"].output,
+        latch.append(desk_watch.latch_latency(page, watcher, rig.selector.output,
                                               procs["control_desk"].output, how))
         page.wait_for(lambda: page.text("safety-state") == "ALL-STOP LATCHED", 10, "latch")
 

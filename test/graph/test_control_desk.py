@@ -1,8 +1,10 @@
 """The operator's control desk in a real browser (issue 14): headless Chromium driven by selenium
-against the desk node and the simulated graph, over real DDS -- in lockstep paced to real time
-(the loop at its real-time scheduling, as in real time, but a stall of this machine slows the
-simulated rig instead of tripping its watchdogs: what is under test here is the desk; the loop's
-real time with the desk and a browser open is bench_desk.py's figure).
+against the desk node and the simulated graph, over real DDS -- composed (simulator, selector,
+reference and controller in one process: the same nodes, topics and services, for a third less
+CPU) and in lockstep paced to real time (the loop at its real-time scheduling, as in real time,
+but a stall of this machine slows the simulated rig instead of tripping its watchdogs): what is
+under test here is the desk; the loop's real time with the desk and a browser open is
+bench_desk.py's figure (support/desk_watch.desk_rig says why).
 
 What an operator does at the desk, and what the rig does in answer: the plots follow the graph
 (the page's values are the topic's), a click on all-stop latches the selector within 100 ms of
@@ -32,8 +34,8 @@ JOG_V = 3.0
 def desk(ros):
     problem = browser.missing()
     assert not problem, problem
-    with desk_watch.desk_rig("desk_session", node_echo(), paced=True) as r:
-        yield r.group, r.session, r.watcher, r.page, r.url, r.procs["control_desk"]
+    with desk_watch.desk_rig("desk_session", node_echo(), paced=True, composed=True) as r:
+        yield r.group, r.session, r.watcher, r.page, r.url, r.procs["control_desk"], r.selector
 
 
 def number(text: str) -> float:
@@ -41,7 +43,7 @@ def number(text: str) -> float:
 
 
 def test_page_loads_and_its_values_are_the_topic_s(desk):
-    group, session, watcher, page, url, desk_proc = desk
+    group, session, watcher, page, url, desk_proc, selector = desk
     page.wait_for(lambda: page.text("val-x") not in ("–", ""), 10, "x")
     t1 = number(page.text("rig-time"))
     time.sleep(4.0)                               # plots run; the page reports its frame rate
@@ -78,7 +80,7 @@ def test_page_loads_and_its_values_are_the_topic_s(desk):
 
 
 def test_mode_buttons_and_two_pages_see_one_state_and_a_reload_nothing_stale(desk):
-    group, session, watcher, page, url, desk_proc = desk
+    group, session, watcher, page, url, desk_proc, selector = desk
     page.el("mode-2").click()          # idle before a browser starts (desk_watch.desk_rig)
     watcher.wait(lambda: watcher.state().get("mode") == "2", 2.0, "mode 2 on the selector")
     other = browser.Browser(url)
@@ -100,7 +102,7 @@ def test_mode_buttons_and_two_pages_see_one_state_and_a_reload_nothing_stale(des
 
 
 def test_a_trajectory_started_at_the_desk_runs_and_shows_its_max_error(desk):
-    group, session, watcher, page, url, desk_proc = desk
+    group, session, watcher, page, url, desk_proc, selector = desk
     page.js("const s = document.getElementById('trajectory'); s.value = 'step-5mm';"
             "s.dispatchEvent(new Event('change'));")
     page.wait_for(lambda: "trajectory: set" in page.text("exp-reply"), 5, "the trajectory set")
@@ -119,7 +121,7 @@ def test_a_trajectory_started_at_the_desk_runs_and_shows_its_max_error(desk):
 
 
 def test_a_refused_gain_shows_its_reason_and_an_accepted_one_reaches_the_controller(desk):
-    group, session, watcher, page, url, desk_proc = desk
+    group, session, watcher, page, url, desk_proc, selector = desk
     page.wait_for(lambda: page.js("return !!document.getElementById('param-gains.k1')"), 10,
                   "the controller's parameters")
     k1 = page.el("param-gains.k1")
@@ -143,8 +145,7 @@ def test_a_refused_gain_shows_its_reason_and_an_accepted_one_reaches_the_control
 
 
 def test_a_click_on_all_stop_latches_the_selector_within_100_ms(desk):
-    group, session, watcher, page, url, desk_proc = desk
-    selector = next(n for n in group.nodes if n.executable == "selector")
+    group, session, watcher, page, url, desk_proc, selector = desk
     latencies, desk_side = [], []
     for how in ("click", "key"):
         session.ensure_running(reset=[contract_stop_request()])
@@ -183,7 +184,7 @@ def _x_after_jog(page, watcher, button: str, seconds: float) -> tuple[float, flo
 
 
 def test_manual_jog_moves_the_piston_and_a_give_back_that_is_not_bumpless_is_refused(desk):
-    group, session, watcher, page, url, desk_proc = desk
+    group, session, watcher, page, url, desk_proc, selector = desk
     session.ensure_running(reset=[contract_stop_request()])
     page.el("take-manual").click()
     watcher.wait(lambda: watcher.state().get("manual") == "True", 2.0, "manual on")
@@ -213,7 +214,7 @@ def test_manual_jog_moves_the_piston_and_a_give_back_that_is_not_bumpless_is_ref
 
 @pytest.mark.parametrize("how,sig", [("killed", signal.SIGKILL), ("frozen", signal.SIGSTOP)])
 def test_a_browser_gone_while_jogging_brings_the_manual_command_to_0_v(desk, how, sig):
-    group, session, watcher, page, url, desk_proc = desk
+    group, session, watcher, page, url, desk_proc, selector = desk
     dt = desk_watch.second_browser_gone_while_jogging(
         page, url, watcher, sig, lambda: session.ensure_running(reset=[contract_stop_request()]))
     print(f"\n  browser {how} while jogging: manual command 0 V {dt * 1e3:.0f} ms after")

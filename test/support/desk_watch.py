@@ -39,13 +39,24 @@ class DeskRig:
     page: "browser.Browser"
     url: str
 
+    @property
+    def selector(self) -> NodeProcess:
+        """The process the selector runs in (its own, or the composed one)."""
+        return self.procs.get("selector") or self.procs["composed"]
+
 
 @contextlib.contextmanager
-def desk_rig(session_name: str, echo=None, page_timeout: float = 20.0, paced: bool = False):
+def desk_rig(session_name: str, echo=None, page_timeout: float = 20.0, paced: bool = False,
+             composed: bool = False):
     """A DeskRig, up once the page shows the selector's mode (within `page_timeout` [s]);
     everything stopped afterwards. `paced`: the graph in lockstep paced to real time (the
     simulated rig never faster than the wall clock, and slower for as long as the machine is:
-    nothing of the loop trips on a stall) in place of real time.
+    nothing of the loop trips on a stall) in place of real time. `composed`: simulator,
+    selector, reference and controller in one process (the same nodes and topics; measured
+    here 73 % of a core in place of 113 %, which leaves the desk and the browsers room on two
+    cores: with the graph in four processes, in a slow spell of this VM, the machine was
+    saturated, a page's jog repeats lapsed past the dead-man and a frozen page's 0 V came 298 ms
+    after).
 
     The browser starts with the rig idle (mode 2), the session selects mode 1 after it: a
     starting Chromium (a dozen processes at the normal priority) once held the loop's core for
@@ -53,7 +64,8 @@ def desk_rig(session_name: str, echo=None, page_timeout: float = 20.0, paced: bo
     the first test, as it is meant to on a rig whose controller falls silent that long."""
     group = ProcessGroup(env=dict(os.environ), echo=echo)
     procs = {s.executable: start_node(group, s)
-             for s in graph_nodes(lockstep=paced, paced=paced, desk_params={"desk.port": 0})}
+             for s in graph_nodes(lockstep=paced, paced=paced, composed=composed,
+                                  desk_params={"desk.port": 0})}
     session = RigSession(session_name)
     watcher = page = None
     try:
