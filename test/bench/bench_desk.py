@@ -1,8 +1,8 @@
 """Control desk figures (issue 14): the whole graph in real time with the desk and one headless
 Chromium on it, as an operator would have it open.
 
-    test/bench/run.sh bench_desk.py [--clicks 10] [--screenshot log/desk.png] [--paced] [--composed]
-                                    [--short]
+    test/bench/run.sh bench_desk.py [--clicks 10] [--dead-man N] [--trajectories NAME ...]
+                                    [--screenshot log/desk.png] [--paced] [--composed] [--short]
 
 Prints: click -> latched state [ms] (the page's clock at the click, this machine's at the state
 message) over --clicks all-stops, each reset from the page; a browser killed and one frozen
@@ -75,6 +75,9 @@ def stats(values: list[float]) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clicks", type=int, default=10)
+    ap.add_argument("--dead-man", type=int, default=1, metavar="N",
+                    help="measure the killed and the frozen browser N times each")
+    ap.add_argument("--trajectories", nargs="*", help="run these instead of the test set")
     ap.add_argument("--screenshot", default="")
     ap.add_argument("--paced", action="store_true",
                     help="lockstep paced to real time in place of real time")
@@ -90,7 +93,7 @@ def main() -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     clicks = 1 if opts.short else opts.clicks
     names = load_yaml(config_path("trajectories.yaml"))["test_set"]
-    names = ["poly-10mm-2s"] if opts.short else names
+    names = ["poly-10mm-2s"] if opts.short else (opts.trajectories or names)
     traj = load_trajectory_file(config_path("trajectories.yaml"))
 
     rclpy.init()
@@ -151,17 +154,19 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
                                               procs["control_desk"].output, how))
         page.wait_for(lambda: page.text("safety-state") == "ALL-STOP LATCHED", 10, "latch")
 
-    dead = {}
+    dead: dict[str, list[float]] = {}
     gone = (("killed", signal.SIGKILL),) + ((("frozen", signal.SIGSTOP),) if not opts.short else ())
-    for how, sig in gone:
-        session.ensure_running(reset=[StopCause.REQUEST])
-        dead[how] = desk_watch.second_browser_gone_while_jogging(
-            page, url, watcher, sig, lambda: session.ensure_running(reset=[StopCause.REQUEST]))
+    for _ in range(1 if opts.short else max(1, opts.dead_man)):
+        for how, sig in gone:
+            session.ensure_running(reset=[StopCause.REQUEST])
+            dead.setdefault(how, []).append(desk_watch.second_browser_gone_while_jogging(
+                page, url, watcher, sig, lambda: session.ensure_running(reset=[StopCause.REQUEST])))
 
     print(f"click -> latched state: {stats([a for a, _ in latch])} over {len(latch)} (target "
           f"<= 100 ms); of it the desk -> latch: {stats([b for _, b in latch])}")
     print("browser gone while jogging -> manual 0 V: "
-          + ", ".join(f"{how} {dt * 1e3:.0f} ms" for how, dt in dead.items()) + " (target <= 200 ms)")
+          + ", ".join(f"{how} {stats(dts)}" for how, dts in dead.items())
+          + f" over {len(dead['killed'])} each (target <= 200 ms)")
     if drawn:
         print(f"plots drawn: {min(drawn):.1f}..{max(drawn):.1f} frames/s of "
               f"{min(came):.1f}..{max(came):.1f} received, "

@@ -126,8 +126,10 @@ class Browser:
         sid = self.driver.service.process.pid
         return [pid for pid, s in _sessions().items() if s == sid and pid != sid]
 
-    def signal_browser(self, sig: int) -> None:
-        for pid in self.processes():
+    def signal_browser(self, sig: int, pids: Optional[list[int]] = None) -> None:
+        """`sig` to every browser process (`pids`: those, found beforehand -- finding them reads
+        all of /proc, tens of milliseconds on a loaded machine)."""
+        for pid in self.processes() if pids is None else pids:
             try:
                 os.kill(pid, sig)
             except ProcessLookupError:

@@ -247,8 +247,11 @@ def dead_man_latency(other, watcher: Watcher, sig: int) -> float:
     while it holds a jog, to the desk's first 0 V manual command (its stamp: when the desk sent
     it); AssertionError if a nonzero command is sent after it."""
     n = len(watcher.manual)
+    # the browser's processes found first: the scan of /proc took up to ~100 ms here, and was
+    # counted in the figure while the clock started before it
+    pids = other.processes()
     t_gone = time.time()
-    other.signal_browser(sig)
+    other.signal_browser(sig, pids)
     watcher.wait(lambda: any(u == 0.0 for _, _, u in watcher.manual[n:]), 2.0, "0 V")
     t_zero = next(st for _, st, u in watcher.manual[n:] if u == 0.0)
     time.sleep(0.3)

@@ -153,6 +153,15 @@ def test_dead_man_zero_once_the_holds_stop():
     assert dm.command(10.32) == 0.0
 
 
+def test_dead_man_trips_on_a_lapse_no_tick_saw():
+    """A hold that comes after its page's deadline trips it even though no command() was asked
+    in between (the desk's timer late): the gap counts, not when it is looked at."""
+    dm = DeadMan(hold_timeout_s=0.12)
+    dm.hold("page1", 3.0, now=10.0)
+    assert "tripped" in dm.hold("page1", 3.0, now=10.13)
+    assert dm.command(10.13) == 0.0 and dm.holder is None
+
+
 @pytest.mark.parametrize("u", [math.nan, math.inf, 10.5, -11.0])
 def test_dead_man_refuses_bad_jogs_with_zero(u):
     dm = DeadMan()

@@ -40,6 +40,9 @@ class DeadMan:
         if abs(u) > self.u_max:
             self._release(now, f"jog command {u:+.2f} V beyond the range from {page}")
             return f"jog command {u:+.2f} V outside +-{self.u_max:g} V"
+        if self.holder == page and now > self.deadline:
+            # its repeats lapsed before this one came, whether or not a tick saw it meanwhile
+            self.command(now)
         if page in self.tripped:
             return "the jog's dead-man tripped (its repeats stopped): let go and press again"
         if self.holder is not None and self.holder != page and now <= self.deadline:

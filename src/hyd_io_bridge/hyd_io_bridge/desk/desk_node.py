@@ -38,7 +38,7 @@ from hyd_msgs_util import contract, messages
 from hyd_msgs_util.config_files import ConfigError, config_path, load_yaml
 from hyd_msgs_util.node_main import run_node
 from hyd_msgs_util.loop_params import NICE_DEF
-from hyd_msgs_util.realtime import renice, set_fifo
+from hyd_msgs_util.realtime import freeze_heap, renice, set_fifo
 from hyd_msgs_util.rig_errors import StartupError
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
 from hyd_msgs_util.tracking_requirement import TRACKING_REQUIREMENT_M
@@ -104,7 +104,7 @@ class ControlDeskNode(Node):
         self.manual_sent: Optional[float] = None
         self.pressure_limit: Optional[float] = None
         self.trajectories = self._trajectory_names()
-        self._requests: "queue.SimpleQueue[tuple[str, Request]]" = queue.SimpleQueue()
+        self._requests: "queue.SimpleQueue[tuple[str, Request, float]]" = queue.SimpleQueue()
         self._closed_pages: "queue.SimpleQueue[str]" = queue.SimpleQueue()
 
         self._subscribe_states()
@@ -164,6 +164,9 @@ class ControlDeskNode(Node):
         # desk without a CPU for 0.1-0.5 s at times (a killed page's 0 V 564 ms late, an
         # all-stop 107 ms from the desk's receipt): SCHED_FIFO below the loop (desk.priority),
         # so only the loop's own threads come first; nice `nice` where the OS refuses it.
+        # what start-up allocated is never scanned again: a full collection of it took 28 ms
+        # of this process, at SCHED_FIFO, with the jog's dead-man waiting behind it
+        freeze_heap()
         _, refused = set_fifo(v["desk.priority"]) if v["desk.priority"] else (0, "priority 0")
         if refused:
             refused_nice = renice(v["nice"])
@@ -256,7 +259,10 @@ class ControlDeskNode(Node):
     def request(self, page: str, req: Request) -> None:
         if req.op == "all_stop":   # when it came (the log's time), before it waits for the executor
             self.log.warning(f"all-stop request from {page} received")
-        self._requests.put((page, req))
+        # stamped as it came: a jog's hold lasts hold_timeout_s from its receipt, not from when
+        # the executor took it up (a frozen page's 0 V came up to 16 ms late, the hold's
+        # deadline counted from the drain)
+        self._requests.put((page, req, time.monotonic()))
 
     def disconnected(self, page: str) -> None:
         self._closed_pages.put(page)
@@ -290,11 +296,11 @@ class ControlDeskNode(Node):
                 self.log.warning(f"{page} closed while holding the jog: manual command 0 V")
         while True:
             try:
-                page, req = self._requests.get_nowait()
+                page, req, received = self._requests.get_nowait()
             except queue.Empty:
                 return
             try:
-                self._handle(page, req, now)
+                self._handle(page, req, received)
             except Exception as exc:  # noqa: BLE001 -- one bad request must not end the desk
                 self.log.error(f"request {req.op} from {page} failed: {exc!r}")
                 self._reply(page, req.op, False, f"desk error: {exc}")
@@ -309,7 +315,8 @@ class ControlDeskNode(Node):
         fut = client.call_async(Trigger.Request())
         fut.add_done_callback(lambda f: self._reply(page, op, *_reply_text(f.result())))
 
-    def _handle(self, page: str, req: Request, now: float) -> None:
+    def _handle(self, page: str, req: Request, received: float) -> None:
+        """One page's request, `received` at that monotonic time [s]."""
         op = req.op
         if op in self.triggers:
             if op == "all_stop":
@@ -326,15 +333,15 @@ class ControlDeskNode(Node):
             fut = self.manual_client.call_async(SetBool.Request(data=req["on"]))
             fut.add_done_callback(lambda f: self._reply(page, op, *_reply_text(f.result())))
         elif op == "jog":
-            problem = self.dead_man.hold(page, req["u"], now)
+            problem = self.dead_man.hold(page, req["u"], received)
             if problem:
                 self._reply(page, op, False, problem)
             if not self.manual_on and not problem:
                 self._reply(page, op, False, "manual override is off: take manual first")
-            self._send_manual_if_changed(now)
+            self._send_manual_if_changed(received)
         elif op == "jog_release":
-            self.dead_man.release(page, now)
-            self._send_manual_if_changed(now)
+            self.dead_man.release(page, received)
+            self._send_manual_if_changed(received)
         elif op == "trajectory":
             self.tuning.set(page, op, contract.REFERENCE_NODE,
                              [Parameter("trajectory", Parameter.Type.STRING, req["name"])])
@@ -356,6 +363,7 @@ class ControlDeskNode(Node):
             self._send_manual(u)
 
     def _dead_man_tick(self) -> None:
+        self._drain_requests()   # holds that came before this tick count before it is judged
         now = time.monotonic()
         held_before = self.dead_man.holder
         u = self.dead_man.command(now)
