@@ -9,7 +9,7 @@ control_desk:
                                # path run here (a browser beside it starved it for 0.1-0.5 s)
       port: 8090               # TCP port (0: any free port, the URL is logged)
       token: ""                # secret every page must present (?token=...) off loopback
-      frame_rate_hz: 20.0      # Hz, plot frames per page (a 10 s window costs the desk ~5 ms each)
+      frame_rate_hz: 25.0      # Hz, plot frames per page (a 10 s window costs the desk ~5 ms each)
       hold_timeout_s: 0.12     # s of wall time: a jog the page stops repeating falls to 0 V and
                                # trips until released (the page repeats it every 0.05 s; the
                                # timer checks every 0.02 s: 0 V within 0.2 s of a dead page)

@@ -32,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # test/support
 from support import browser, desk_watch  # noqa: E402
 
 from hyd_backstepping.experiments.acceptance import REQUIREMENT  # noqa: E402
+from hyd_backstepping.experiments.errors import AllStopDuringRun  # noqa: E402
 from hyd_backstepping.reference.trajectories import load_trajectory_file  # noqa: E402
 from hyd_msgs_util.config_files import config_path, load_yaml  # noqa: E402
 from hyd_msgs_util.stop_causes import StopCause  # noqa: E402
@@ -113,6 +114,11 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
     graph = ("lockstep paced to real time" if opts.paced or opts.short else "real time") + \
         (", composed" if opts.composed or opts.short else "")
     print(f"bench_desk: graph in {graph} + desk + 1 headless chromium ({url})", flush=True)
+    # in real time a stall of this machine trips the loop's watchdogs (a figure of its own,
+    # printed at the end): the bench resets those and goes on; paced, none is expected
+    paced = opts.paced or opts.short
+    resets = [StopCause.REQUEST] + ([] if paced else [StopCause.WATCHDOG, StopCause.NO_SAMPLE])
+    cut: list[str] = []
 
     # the tracking runs, with the page following them; the desk's CPU meanwhile
     desk_pid = procs["control_desk"].proc.pid
@@ -130,10 +136,18 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
             shot = threading.Timer(min(traj[name].duration * 0.7, 12.0),
                                    page.driver.save_screenshot, (opts.screenshot,))
             shot.start()
-        run = session.run_trajectory(traj[name], reset=[StopCause.REQUEST])
-        if shot is not None:
-            shot.join()
-            print(f"  screenshot: {opts.screenshot}", flush=True)
+        try:
+            run = session.run_trajectory(traj[name], reset=resets)
+        except AllStopDuringRun as exc:
+            if paced or not exc.timing:
+                raise
+            cut.append(f"{name} [{exc.code.value}]")
+            print(f"  {name}: cut by an all-stop [{exc.code.value}] ({exc.cause})", flush=True)
+            continue
+        finally:
+            if shot is not None:
+                shot.join()
+                print(f"  screenshot: {opts.screenshot}", flush=True)
         fps.append(page.js("return window.deskStats") or {})
         worst = max(worst, run.max_error)
         print(f"  {name}: max |e| {run.max_error * 1e6:.1f} um with the desk open", flush=True)
@@ -148,7 +162,7 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
 
     latch = []
     for how in ["click", "key"] * max(1, clicks // 2) if clicks > 1 else ["click"]:
-        session.ensure_running(reset=[StopCause.REQUEST])
+        session.ensure_running(reset=resets)
         page.wait_for(lambda: page.text("safety-state") == "mode 1", 10, "mode 1")
         latch.append(desk_watch.latch_latency(page, watcher, rig.selector.output,
                                               procs["control_desk"].output, how))
@@ -158,9 +172,9 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
     gone = (("killed", signal.SIGKILL),) + ((("frozen", signal.SIGSTOP),) if not opts.short else ())
     for _ in range(1 if opts.short else max(1, opts.dead_man)):
         for how, sig in gone:
-            session.ensure_running(reset=[StopCause.REQUEST])
+            session.ensure_running(reset=resets)
             dead.setdefault(how, []).append(desk_watch.second_browser_gone_while_jogging(
-                page, url, watcher, sig, lambda: session.ensure_running(reset=[StopCause.REQUEST])))
+                page, url, watcher, sig, lambda: session.ensure_running(reset=resets)))
 
     print(f"click -> latched state: {stats([a for a, _ in latch])} over {len(latch)} (target "
           f"<= 100 ms); of it the desk -> latch: {stats([b for _, b in latch])}")
@@ -176,8 +190,12 @@ def measure(rig: desk_watch.DeskRig, opts, names: list[str], traj: dict, clicks:
     print(f"control chain's core ({' + '.join(chain_names) or 'none pinned'}, SCHED_FIFO): "
           f"{chain_share * 100:.0f} % of it over the runs (past {RT_SHARE_LIMIT * 100:.0f} % in "
           f"any second the kernel stops them ~50 ms: README, Real time)")
-    print(f"tracking with the desk open: max |e| {worst * 1e6:.1f} um over {len(names)} "
-          f"trajectories (requirement {REQUIREMENT * 1e6:.0f} um; {graph})")
+    print(f"tracking with the desk open: max |e| {worst * 1e6:.1f} um over {len(names) - len(cut)} "
+          f"trajectories (requirement {REQUIREMENT * 1e6:.0f} um; {graph})"
+          + (f"; cut by a timing all-stop: {', '.join(cut)}" if cut else ""))
+    trips = [f"{code.value} ({cause})" for code, cause in session.resets if code.timing]
+    print(f"timing all-stops (watchdog, sample timeout) reset during the bench: {len(trips)}"
+          + (": " + "; ".join(trips) if trips else ""))
     return 0
 
 

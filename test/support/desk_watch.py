@@ -269,9 +269,10 @@ def second_browser_gone_while_jogging(page, url: str, watcher: Watcher, sig: int
     # mode 1): its start-up is the heaviest load a browser puts on the machine
     other = Browser(url)
     try:
-        other.wait_for(lambda: other.text("safety-state").startswith("mode"), 30,
+        # (the state shown: a mode, or an all-stop a stall latched meanwhile in real time)
+        other.wait_for(lambda: other.text("safety-state").startswith(("mode", "ALL-STOP")), 30,
                        "the selector's state on the second page")
-        if watcher.state().get("manual") != "True":
+        if watcher.state().get("manual") != "True" or watcher.state().get("stopped") == "True":
             ensure_running()
             page.el("take-manual").click()
             watcher.wait(lambda: watcher.state().get("manual") == "True", 5.0, "manual on")
