@@ -29,6 +29,7 @@ import threading
 import time
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
@@ -101,7 +102,28 @@ def spin_until_shutdown(executor: Executor, done=None,
     executor (spin_once returned to Python after every event: ~2 % of a core more per 1 kHz
     topic, measured here)."""
     up_at = time.monotonic() + UP_AFTER_S if when_up is not None else None
-    until = done if done is not None else Future()
+    until = Future()
+    if done is not None:
+        done.add_done_callback(lambda _: until.done() or until.set_result(None))
+    # A stop completes the spin's Future from inside the executor: the EventsExecutor's timed
+    # spin does not return while events keep coming, and in a composed lockstep loop every
+    # callback makes the next event -- SIGINT went unheeded there (a paced composed graph ran
+    # on until SIGKILL; the unpaced one took 2 s).
+    nodes = executor.get_nodes()
+    stop_timer = None
+    if nodes:
+        stop_timer = nodes[0].create_timer(
+            0.1, lambda: STOP.is_set() and not until.done() and until.set_result(None),
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
+    try:
+        _spin(executor, until, up_at, when_up)
+    finally:
+        if stop_timer is not None:
+            nodes[0].destroy_timer(stop_timer)
+
+
+def _spin(executor: Executor, until: Future, up_at: Optional[float],
+          when_up: Optional[Callable[[], None]]) -> None:
     while not STOP.is_set() and rclpy.ok() and not until.done():
         executor.spin_until_future_complete(until, timeout_sec=0.1)
         if up_at is not None and time.monotonic() >= up_at:
