@@ -33,3 +33,26 @@ backstepping_controller:
       alpha_noise: 5.0e-6     # m, z_act noise assumed by the pump observer
       input_noise: 0.2        # V, pump input uncertainty assumed by the pump observer
       p_b_source: measured    # measured (falls back to the model without a p_B sensor) | model
+    friction:
+      sign_source: reference  # the friction's smooth sign tanh(v / model.v_coulomb) follows the
+                              # reference velocity (reference) or the estimated one (estimate)
+    adaptation:               # online estimates of the force terms and K_Q (control/adaptation.py;
+                              # README "Adaptation"); on/off and rates are live
+      enabled: false
+      rate_dv: 5.0e4          # s/m^2: times v^2 Dv's inverse time constant (8 /s at full speed)
+      rate_fc: 3.0            # 1/s, sign-following Coulomb friction
+      rate_f0: 3.0            # 1/s, lumped constant force
+      rate_kq: 2.0            # 1/s, K_Q factor (at full flow)
+      # projection bounds (physical): read-only
+      dv_min: 1.0e6           # N*s/m (the model: 3.403e6)
+      dv_max: 1.0e7
+      fc_min: 0.0             # N (the model: 3596)
+      fc_max: 1.5e4
+      f0_min: -3.0e4          # N
+      f0_max: 3.0e4
+      kq_min: 0.5             # factor on model.KQ
+      kq_max: 1.5
+      rest_band_steps: 1.0    # frozen while the reference rests and |e| is within an encoder step
+      dead_zone: 250.0        # N: a (low-passed) force residual within this does not move the estimates
+      lumped_force: 0.0       # N, start of the lumped force beyond the model's (a saved file sets it)
+      estimates_file: controller_estimates.yaml   # ~/save_estimates writes here

@@ -28,6 +28,7 @@ setup(
             "identification = hyd_backstepping.nodes.identification_node:main",
             "baseline_job = hyd_backstepping.jobs.baseline_job:main",
             "graph = hyd_backstepping.graph.launcher:main",
+            "robustness_job = hyd_backstepping.jobs.robustness_job:main",
         ],
         # `ros2 run hyd_msgs_util hyd_bag tracking|friction|relay`: hyd_msgs_util finds these
         "hyd_rig.bag_commands": [

@@ -33,6 +33,8 @@ class SelectorState:
     mode: int = 0
     returning: bool = False
     problem: str = ""
+    manual: bool = True
+    """Manual override on; a state without the key counts as manual (fail closed)."""
 
     def describe(self) -> str:
         """'mode 2', 'mode 3 (returning)', 'all-stop latched' or the problem (for logs)."""
@@ -69,7 +71,8 @@ def state_from_values(values: Mapping[str, str]) -> SelectorState:
             raise ValueError(f"mode = {text!r}, not one of {', '.join(map(str, MODE_NUMBERS))}")
     except ValueError as exc:
         return SelectorState(problem=f"malformed state on /hyd/safety/state: {exc}")
-    return SelectorState(stopped=stopped, mode=mode, returning=returning)
+    return SelectorState(stopped=stopped, mode=mode, returning=returning,
+                         manual=values.get("manual") != "False")
 
 
 def state_from_status(status: Any) -> SelectorState:
@@ -93,6 +96,21 @@ def rig_may_be_moved(state: SelectorState) -> str:
         return ""
     return (f"{RIG_RUNS}: the selector is in {state.describe()} (allowed only in mode 2, not "
             f"returning, or with an all-stop latched)")
+
+
+def controller_drives_pump(state: SelectorState, mode: int) -> str:
+    """'' if the controller's command reaches the pump in its `mode` now (no all-stop, no manual
+    override, not returning, the selector in `mode`), else why not -- what a controller's
+    adaptation must know before it learns from what the rig does (fail closed)."""
+    if state.problem:
+        return f"{NO_STATE}: {state.problem}"
+    if state.stopped:
+        return "all-stop latched"
+    if state.manual:
+        return "manual override"
+    if state.returning or state.mode != mode:
+        return f"selector in {state.describe()}, not mode {mode}"
+    return ""
 
 
 class SelectorWatch:

@@ -28,6 +28,13 @@ Design (errors e_i = x_i - x_id, Lyapunov functions V_i = V_{i-1} + rho_i e_i^2 
     x5d = x4d' - (rho3/rho4) g e3 - k4 e4                 => V4' = ... - k4 rho4 e4^2 + rho4 e4 e5
     u   = [-p1 x4 - p2 x5 + x5d' - (rho4/rho5) e4 - k5 e5] / p3
                                                           => V5' = -sum k_i rho_i e_i^2  (eq. 49)
+    With the force terms adapted online (adaptation.py), Dv x2 + F_fric is theta_hat^T phi =
+    Dv_hat x2 + fc_hat sigma + f0_hat, identified from the force residual r = x3 - F_L -
+    theta_hat^T phi by theta_hat' = Gamma phi r (derived there, with why not -Gamma phi e2). Without adaptation theta_hat is the
+    model's (adaptation.model_estimates), so the law is the one above. The friction's smooth
+    sign sigma = tanh(v_s / v_coulomb) follows the reference velocity x_d' or the estimated x2
+    (`friction_sign`); the motion observer uses the same force terms.
+
 x3d', x4d', x5d' are numerical: backward difference + first-order low-pass (eq. 50-51), one filter
 constant each. Table 14's beta_i are the ratios rho_i / rho_(i+1) (rig.md §7).
 
@@ -53,8 +60,15 @@ from hyd_msgs_util.units import NS_PER_S
 from hyd_plant_sim.hydraulics import bulk_modulus, valve_outflow
 from hyd_plant_sim.rig_params import RigParams
 
+from hyd_backstepping.control.adaptation import (SIGN_SOURCES, Adaptation, AdaptationSettings,
+                                                  model_estimates)
 from hyd_backstepping.control.estimators import DerivativeFilter, MotionObserver, PumpObserver, chamber_b_pressure
 from hyd_backstepping.reference.trajectories import RefPoint
+
+
+PA_RATE_K = 50.0
+"""1/s: eq. (51) constant of the p_A' the flow estimate uses (pressure noise, 0.1 bar per sample,
+is 1.4e7 Pa/s raw; a = 0.05 passes a sixth of it)."""
 
 
 @dataclass(frozen=True)
@@ -112,8 +126,14 @@ class BacksteppingController:
 
     def __init__(self, prm: RigParams, gains: BacksteppingGains, period: float,
                  observer: ObserverSettings = ObserverSettings(), max_gap: int = 20,
-                 max_jump: float = 1e-3):
+                 max_jump: float = 1e-3, adaptation: AdaptationSettings = AdaptationSettings(),
+                 friction_sign: str = "reference", lumped_force: float = 0.0):
+        if friction_sign not in SIGN_SOURCES:
+            raise ValueError(f"friction_sign must be one of {SIGN_SOURCES}, got {friction_sign!r}")
         self.prm = prm
+        self.friction_sign = friction_sign
+        self.adapt = Adaptation(prm, model_estimates(prm, lumped_force), adaptation)
+        self.dpa = DerivativeFilter(PA_RATE_K, period)  # p_A' for the flow estimate
         self.period = period
         self.period_ns = int(round(period * NS_PER_S))
         self.max_gap = max_gap
@@ -137,11 +157,13 @@ class BacksteppingController:
 
     # ----------------------------------------------------------------- configuration
     def reset(self) -> None:
-        """Forget all history (observers, filters, last output): the next sample starts afresh."""
+        """Forget all history (observers, filters, last output): the next sample starts afresh.
+        The force estimates are kept (the last good ones: a non-finite step never reaches them)."""
         self.motion.reset()
         self.pump.reset()
-        for d in (self.d3, self.d4, self.d5):
+        for d in (self.d3, self.d4, self.d5, self.dpa):
             d.reset()
+        self.adapt.restart_signals()
         self.u = 0.0
         self._last_stamp: Optional[int] = None
 
@@ -181,20 +203,22 @@ class BacksteppingController:
         xd, vd, ad, _jd = ref
         p_b_meas = s.p_b if self.obs_cfg.p_b_source == "measured" else None
         p_b = p_b_meas if p_b_meas is not None else chamber_b_pressure(prm, self.motion.v)
-        x1, x2 = self.motion.update(s.x, s.p_a, p_b, s.p_l, n)
+        est = self.adapt.estimates
+        x1, x2 = self.motion.update(s.x, s.p_a, p_b, s.p_l, n, est)
         x4, x5 = self.pump.update(s.alpha, self.u, n)
         x3 = s.p_a * prm.A1 - p_b * prm.A2
         f_load = s.p_l * prm.A1
-        fric = prm.fc * math.tanh(vd / prm.v_coulomb) if prm.friction_model == "coulomb" else prm.fc
+        sigma = math.tanh((vd if self.friction_sign == "reference" else x2) / prm.v_coulomb)
 
-        e1, e2, x3d = force_demand(prm, g_, x1, x2, (xd, vd, ad), fric, f_load)
+        e1, e2, x3d = force_demand(prm, g_, x1, x2, (xd, vd, ad), est.friction(sigma), f_load,
+                                   est.dv)
         e3 = x3 - x3d
         x3d_dot = self.d3.update(x3d, n)
 
         vol_a = prm.V10 + prm.A1 * x1
         vol_b = prm.V20 - prm.A2 * x1
         e_a, e_b = bulk_modulus(s.p_a, prm), bulk_modulus(p_b, prm)
-        g = max(e_a * prm.A1 * prm.KQ / vol_a, self.g_min)
+        g = max(e_a * prm.A1 * prm.KQ * est.kq / vol_a, self.g_min)
         f = (-e_a * prm.A1 * prm.A1 * x2 / vol_a
              - e_b * prm.A2 * (prm.A2 * x2 - valve_outflow(p_b, prm)) / vol_b)
         x4d = (-f + x3d_dot - g_.rho2 / (g_.rho3 * prm.m) * e2 - g_.k3 * e3) / g
@@ -212,19 +236,23 @@ class BacksteppingController:
                                  False, x1, x2, e1 if math.isfinite(e1) else math.nan)
         saturated = abs(u) > prm.u_max
         self.u = max(-prm.u_max, min(prm.u_max, u))
+        flow = prm.A1 * x2 + vol_a / e_a * self.dpa.update(s.p_a, n)
+        self.adapt.update(x2, sigma, x3 - f_load, x4, flow, s.p_a, n * self.period, saturated, e1, vd)
         return ControlOutput(self.u, "", saturated, x1, x2, e1)
 
 
 def force_demand(prm: RigParams, g: BacksteppingGains, x1: float, x2: float,
-                 ref: tuple[float, float, float], fric: float, f_load: float) -> tuple[float, float, float]:
+                 ref: tuple[float, float, float], fric: float, f_load: float,
+                 dv: float | None = None) -> tuple[float, float, float]:
     """(e1, e2, x3d) of steps 1-2 (module docstring): the force F_HY [N] that makes
-    V2' = -rho1 k1 e1^2 - rho2 k2 e2^2 + (rho2/m) e2 e3."""
+    V2' = -rho1 k1 e1^2 - rho2 k2 e2^2 + (rho2/m) e2 e3. `fric` [N] is the friction without
+    its viscous part, `dv` [N s/m] the viscous coefficient (default the model's)."""
     xd, vd, ad = ref
     e1 = x1 - xd
     x2d = vd - g.k1 * e1
     e2 = x2 - x2d
     x2d_dot = ad - g.k1 * (x2 - vd)
-    x3d = prm.Dv * x2 + fric + f_load + prm.m * (x2d_dot - g.k2 * e2 - g.rho1 / g.rho2 * e1)
+    x3d = (prm.Dv if dv is None else dv) * x2 + fric + f_load + prm.m * (x2d_dot - g.k2 * e2 - g.rho1 / g.rho2 * e1)
     return e1, e2, x3d
 
 

@@ -33,6 +33,8 @@ from hyd_plant_sim.hydraulics import pressure_for_valve_outflow
 from hyd_plant_sim.plant_model import P_B_REST_DEFAULT_MARGIN
 from hyd_plant_sim.rig_params import RigParams
 
+from hyd_backstepping.control.adaptation import Estimates
+
 
 class DerivativeFilter:
     """Eq. (50) backward difference followed by the eq. (51) low-pass, a = k_f * T (capped at 1)."""
@@ -67,10 +69,16 @@ class DerivativeFilter:
         return self.value
 
 
-def force_velocity(prm: RigParams, p_a: float, p_b: float, p_l: float, v_prev: float) -> float:
+def force_velocity(prm: RigParams, p_a: float, p_b: float, p_l: float, v_prev: float,
+                   forces: Optional[Estimates] = None) -> float:
     """Velocity [m/s] the measured forces sustain in mode 1: (F_HY - F_fric - p_L A1) / Dv.
 
-    `v_prev` is only needed for the sign of the friction in the coulomb model."""
+    `v_prev` is only needed for the sign of the friction in the coulomb model. `forces`: the
+    adapted force terms (adaptation.py) in place of the model's Dv and fc; their sign-following
+    friction takes its sign from `v_prev`."""
+    if forces is not None:
+        sigma = math.tanh(v_prev / prm.v_coulomb)
+        return (p_a * prm.A1 - p_b * prm.A2 - forces.friction(sigma) - p_l * prm.A1) / forces.dv
     if prm.friction_model == "coulomb":
         fric = prm.fc * math.tanh(v_prev / prm.v_coulomb)
     else:
@@ -123,13 +131,14 @@ class MotionObserver:
         self.derivative.reset()
 
     def update(self, x_meas: float, p_a: float, p_b: float, p_l: float,
-               periods: int = 1) -> tuple[float, float]:
-        """(x_hat [m], v_hat [m/s]) after this sample, `periods` periods after the last one."""
+               periods: int = 1, forces: Optional[Estimates] = None) -> tuple[float, float]:
+        """(x_hat [m], v_hat [m/s]) after this sample, `periods` periods after the last one;
+        `forces` as force_velocity takes them."""
         if self.source == "derivative":
             self.v = self.derivative.update(x_meas, periods)
             self.x = x_meas
             return self.x, self.v
-        v_f = force_velocity(self.prm, p_a, p_b, p_l, self.v)
+        v_f = force_velocity(self.prm, p_a, p_b, p_l, self.v, forces)
         if self.x is None:
             self.x, self.v, self.bias = x_meas, v_f, 0.0
             return self.x, self.v

@@ -45,6 +45,9 @@ def run(traj: Trajectory, controller: Controller, prm: RigParams,
     x_ref, x_true, x_meas, u = (np.empty(n) for _ in range(4))
     faults = 0
     s = sim.last_sample
+    reset = getattr(controller, "reset", None)
+    if reset is not None:
+        reset()  # a new run on a reset rig: on the graph its clock restart resets the law (loop.py)
     for k in range(n):
         ref = traj.at(t[k])
         out = controller.update(s, ref)
