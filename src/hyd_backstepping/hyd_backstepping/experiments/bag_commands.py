@@ -8,6 +8,7 @@ from pathlib import Path
 from hyd_msgs_util import contract
 from hyd_msgs_util.bag_reader import BagError
 
+from hyd_backstepping.control.model_file import model_file_text, write_model_file
 from hyd_backstepping.experiments.bag_tracking import tracking_segments
 from hyd_backstepping.experiments.plots import plot_result
 from hyd_backstepping.identification.friction import friction_fit
@@ -44,11 +45,21 @@ def add_friction(sub, read_bag) -> None:
         if opts.plot:
             fit.plot(Path(opts.plot))
             print(f"plot: {opts.plot}")
+        if opts.write:
+            # task 5 in the loop: the identified Dv and fc become the controller's model (eq. 21's
+            # form, fc as the model's friction_model takes it; the adaptation starts from them)
+            text = model_file_text({"Dv": fit.dv, "fc": fit.fc},
+                                   f"hyd_bag friction {opts.bag}: {fit.text()}")
+            path = write_model_file(opts.write, text)
+            print(f"controller model: {path} (ros2 run hyd_backstepping controller --ros-args "
+                  f"--params-file {path})")
     p = sub.add_parser("friction", help="Dv and fc from constant-velocity segments (task 5)")
     p.add_argument("bag")
     p.add_argument("--plot", help="PNG of friction force vs velocity with the fit")
     p.add_argument("--min-duration", type=float, default=0.3,
                    help="s, shortest constant-velocity segment used")
+    p.add_argument("--write", metavar="FILE",
+                   help="write Dv and fc as a parameter file the controller loads (--params-file)")
     p.set_defaults(fn=run)
 
 

@@ -198,7 +198,8 @@ class BacksteppingRole(PumpCommandRole):
         est = a.estimates
         return tracking_report(loop, {
             **{f"gain_{n}": getattr(g, n) for n in ("k1", "k2", "k3", "k4", "k5")},
-            "adapt_enabled": a.settings.enabled, "adapt_frozen": a.frozen,
+            "adapt_enabled": a.settings.enabled,
+            "adapt_frozen": (a.hold or a.frozen) if a.settings.enabled else a.frozen,
             "adapt_updates": a.updates, "est_dv": est.dv, "est_fc": est.fc, "est_f0": est.f0,
             "est_kq": est.kq})
 
