@@ -20,6 +20,8 @@ CASES = {
                                    "p99 ratio from stamp"]),
     "relay_vs_linear.py": (["--plot", "{tmp}/relay.png"], ["sweep: 1 positions", "plot:"]),
     "soak.py": (["--out", "{tmp}/soak"], ["0 dropped", "soak: ok"]),
+    "soak_adaptation.py": (["--out", "{tmp}/soak_adaptation"], ["hold nominal", "sine Dv, fc +30 %",
+                                                                 "soak_adaptation: ok"]),
     "bench_robustness.py": ([], ["speed-up per run", "largest difference", "misses of the acceptance"]),
     "bench_desk.py": ([], ["click -> latched state", "manual 0 V: killed", "desk CPU share",
                            "tracking with the desk open"]),

@@ -17,8 +17,9 @@ from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE
 
 ROBUSTNESS_NOISE = 0.1e5
 """Pa: the pressure sensors' noise in the robustness runs (twice sensors.yaml's 0.05 bar)."""
-ROBUSTNESS_SEEDS = (1, 2, 3)
-"""The noise seeds each variant runs with; the table gives the worst."""
+ROBUSTNESS_SEEDS = tuple(range(1, 11))
+"""The noise seeds each variant runs with; the table gives the worst (the issue measured the
+worst of three; ten cost the batch little: see bench_robustness)."""
 
 
 @dataclass(frozen=True)

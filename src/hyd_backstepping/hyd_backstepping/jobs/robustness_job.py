@@ -1,6 +1,6 @@
 """The robustness job: the test set over the table of plant variants, adaptation off and on.
 
-    ros2 run hyd_backstepping robustness_job [--out log/robustness] [--seeds 3] [--variants ...]
+    ros2 run hyd_backstepping robustness_job [--out log/robustness] [--seeds 10] [--variants ...]
 
 The controller runs on the nominal model (config/rig_model.yaml, controller.yaml with its
 adaptation settings switched off and on); each variant changes the plant (experiments/
@@ -21,7 +21,7 @@ from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_plant_sim.rig_params import default_rig_params
 
 from hyd_backstepping.control.defaults import default_adaptation, default_settings
-from hyd_backstepping.experiments.plant_variants import VARIANTS
+from hyd_backstepping.experiments.plant_variants import ROBUSTNESS_SEEDS, VARIANTS
 from hyd_backstepping.experiments.robustness import robustness_table
 from hyd_backstepping.reference.trajectories import load_trajectory_file
 
@@ -29,7 +29,8 @@ from hyd_backstepping.reference.trajectories import load_trajectory_file
 def main(argv: Optional[Sequence[str]] = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("log/robustness"), help="output directory")
-    ap.add_argument("--seeds", type=int, default=3, help="noise seeds per run (the table: worst)")
+    ap.add_argument("--seeds", type=int, default=len(ROBUSTNESS_SEEDS),
+                    help="noise seeds per run (the table: the worst)")
     ap.add_argument("--variants", nargs="*", default=None,
                     help="variant names (default: all of plant_variants.VARIANTS)")
     ap.add_argument("--trajectories", nargs="*", default=None, help="default: the test set")
