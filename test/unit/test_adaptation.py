@@ -172,3 +172,29 @@ def test_switching_adaptation_on_mid_run_gives_no_jump_in_u():
     late = np.abs(r.x_true[8000:] - r.x_ref[8000:]).max()
     early = np.abs(r.x_true[3000:5000] - r.x_ref[3000:5000]).max()
     assert late < 0.5 * early, (early, late)
+
+
+@pytest.mark.parametrize("source", ["reference", "estimate"])
+def test_the_friction_follows_the_velocitys_sign_from_the_reference_or_the_estimate(source):
+    """The controller's model with the sign-following (tanh) friction on such a plant: the nominal
+    figure, with the sign taken from x_d' or from the estimated velocity (70 um with the
+    constant friction of eq. 21, test above)."""
+    coulomb = dataclasses.replace(PRM, friction_model="coulomb")
+    c = BacksteppingController(coulomb, GAINS, 1e-3, OBS, friction_sign=source)
+    r = run(TRAJ["sine-2mm-0.5Hz"], c, coulomb, NOISY)
+    assert r.max_error < 12e-6 and r.faults == 0, r.summary()
+
+
+def test_the_adaptation_learns_only_while_the_pump_follows_this_controller():
+    from hyd_msgs_util.selector_state import UNHEARD, SelectorState, controller_drives_pump, state_from_values
+    ok = SelectorState(stopped=False, mode=1, returning=False, manual=False)
+    assert controller_drives_pump(ok, 1) == ""
+    assert "no selector state" in controller_drives_pump(UNHEARD, 1)
+    assert controller_drives_pump(dataclasses.replace(ok, stopped=True), 1) == "all-stop latched"
+    assert controller_drives_pump(dataclasses.replace(ok, manual=True), 1) == "manual override"
+    assert "not mode 1" in controller_drives_pump(dataclasses.replace(ok, mode=2), 1)
+    assert "not mode 1" in controller_drives_pump(dataclasses.replace(ok, returning=True), 1)
+    # a state without the manual flag counts as manual: fail closed
+    base = {"stopped": "False", "mode": "1", "returning": "False"}
+    assert state_from_values(base).manual
+    assert not state_from_values({**base, "manual": "False"}).manual
