@@ -11,7 +11,7 @@ every 0.1 s; printed per case: their range over the last half against the first,
 (last-minute mean minus the mean of the minute after the first), the tracking error per minute.
 Writes soak_adaptation.png (the estimates over time) and exits 1 if, over the last half, an
 estimate moves away from the plant's value by more than DRIFT_LIMIT of its scale (or ranges
-wider than that on the nominal plant), or the error grows. --short: 20 s, not
+wider than that on the nominal plant), or the error grows. --short: 5 s, not
 judged (the script's machinery; settling takes minutes).
 """
 from __future__ import annotations
@@ -60,7 +60,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path("log/soak_adaptation"))
     ap.add_argument("--short", action="store_true")
     args = ap.parse_args()
-    seconds = 20.0 if args.short else args.minutes * 60.0
+    seconds = 5.0 if args.short else args.minutes * 60.0
     prm = default_rig_params()
     cases = {"hold": Trajectory("hold", 0.25, [Hold(seconds)]),
              "sine": Trajectory("sine", 0.248, [Sine(0.002, 0.5, seconds)])}
@@ -87,7 +87,7 @@ def main() -> int:
                   f"{'minute' if seconds >= 120 else 'tenth'}: "
                   f"{' '.join(f'{e * 1e6:.1f}' for e in err)} um; updates {c.adapt.updates}")
             if args.short:
-                continue   # 20 s: the machinery only; settling takes minutes (not judged)
+                continue   # 5 s: the machinery only; settling takes minutes (not judged)
             if np.any(away_end > away_half + DRIFT_LIMIT):
                 bad.append(f"{cname}, {pname}: estimates moved away from the plant's values by "
                            f"{(away_end - away_half).max():.3g} of their scale over the last half")
