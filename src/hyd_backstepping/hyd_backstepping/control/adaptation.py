@@ -2,11 +2,12 @@
 
 The law's step 2 (backstepping.py) needs the force that viscous damping, friction and any other
 slowly varying load take from the piston. The seed gives it as Dv x2 + fc; a real rig differs
-from its datasheet. Here that force is linear in three unknown constants,
+from its datasheet. Here that force is linear in three unknown constants (and the pump's flow
+gain, below, a fourth),
     F_m = theta^T phi,   theta = (Dv, fc, f0),   phi = (x2, sigma, 1),
 with Dv [N s/m] the viscous coefficient, fc [N] the Coulomb friction that follows the velocity's
-sign smoothly, sigma = tanh(v_s / v_coulomb) (v_s the reference or the estimated velocity,
-`FrictionSign`), and f0 [N] a lumped constant force (the manual's eq. 21 constant fc, a load
+sign smoothly, sigma = tanh(v_s / v_coulomb) (v_s the reference or the estimated velocity:
+SIGN_SOURCES, the controller's `friction.sign_source`), and f0 [N] a lumped constant force (the manual's eq. 21 constant fc, a load
 offset, a pressure-sensor offset times an area...).
 
 Why not the tracking-error law. Lyapunov-based adaptive backstepping puts the estimation error
