@@ -24,7 +24,7 @@ import numpy as np
 from hyd_msgs_util.units import M3S_PER_LPM, PA_PER_BAR
 
 from .hydraulics import VALVE_ARG_MIN
-from .plant_model import GAMMA
+from .plant_model import GAMMA, PlantModel
 from .rig_params import RigParams
 
 _LOW_ROWS = [0, 2, 3, 5]
@@ -210,27 +210,8 @@ class BatchedPlant:
         return f, (jxv, jvv, jva, jvb, jvl, jax, jav, jaa, jaal, jbx, jbv, jbb, jbal,
                    -1.0 / k.tau_load, kp, k.p1 * kp, k.p2 * kp)
 
-    @staticmethod
-    def _solve(j, a, r):
-        """plant_model.PlantModel._solve over arrays."""
-        (jxv, jvv, jva, jvb, jvl, jax, jav, jaa, jaal, jbx, jbv, jbb, jbal,
-         jll, c11, c21, c22) = j
-        r_x, r_v, r_a, r_b, r_l, r_al, r_va = r
-        det = (1.0 - a * c22) - a * a * c11 * c21
-        d_al = (r_al * (1.0 - a * c22) + a * c11 * r_va) / det
-        d_va = (r_va + a * c21 * r_al) / det
-        d_pl = r_l / (1.0 - a * jll)
-        ra = r_a + a * (jaal * d_al + jax * r_x)
-        ca = a * (jav + a * jax * jxv)
-        da = 1.0 - a * jaa
-        rb = r_b + a * (jbal * d_al + jbx * r_x)
-        cb = a * (jbv + a * jbx * jxv)
-        db = 1.0 - a * jbb
-        rv = r_v + a * jvl * d_pl
-        d_v = ((rv + a * (jva * ra / da + jvb * rb / db))
-               / (1.0 - a * (jvv + jva * ca / da + jvb * cb / db)))
-        return (r_x + a * jxv * d_v, d_v, (ra + ca * d_v) / da, (rb + cb * d_v) / db, d_pl,
-                d_al, d_va)
+    # the general path's linear solve is PlantModel._solve itself: its arithmetic takes arrays
+    _solve = staticmethod(PlantModel._solve)
 
     def _rare(self, y: np.ndarray) -> bool:
         """Whether any column of state y (7, columns) is at or near a limit, where the general

@@ -31,23 +31,6 @@ class _Filter:
         self.n = n
         self.restart()
 
-    def subset(self, keep: np.ndarray) -> "BatchedBackstepping":
-        """The controllers of the columns `keep` (a boolean mask) alone, estimates and counts
-        kept (restart them before a run)."""
-        out = object.__new__(BatchedBackstepping)
-        out.__dict__.update(self.__dict__)
-        out.n = int(keep.sum())
-        out.enabled = self.enabled[keep]
-        out.rates, out.lo, out.hi, out.est = (a[:, keep] for a in (self.rates, self.lo, self.hi, self.est))
-        out.rest_band, out.rest_speed = self.rest_band[keep], self.rest_speed[keep]
-        out.dead_zone = self.dead_zone[keep]
-        out.faults, out.updates = self.faults[keep].copy(), self.updates[keep].copy()
-        out.d3, out.d4, out.d5, out.dpa = (_Filter(0.0, self.period, out.n) for _ in range(4))
-        for new, old in zip((out.d3, out.d4, out.d5, out.dpa), (self.d3, self.d4, self.d5, self.dpa)):
-            new.a = old.a
-        out.restart()
-        return out
-
     def restart(self) -> None:
         self.prev = None
         self.value = np.zeros(self.n)
