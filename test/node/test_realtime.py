@@ -149,6 +149,32 @@ def test_a_loop_node_in_a_lockstep_paced_to_real_time_keeps_its_real_time_schedu
     assert tids and all(scheduling_of(t) == (os.SCHED_FIFO, 50) for t in tids)
 
 
+def test_a_loop_node_reports_its_scheduling_on_diagnostics(processes, probe):
+    """The selector's /diagnostics carry what raising it did (the text its log gives), the value
+    a session waits for before it selects a mode (RigSession.wait_for_graph); a process that
+    asks for no real-time scheduling reports none, one not yet raised reports PENDING."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from hyd_msgs_util import diagnostics, realtime
+    assert realtime.diagnostic_values() == {}   # this process (the test) asks for none
+    sel = processes.start("hyd_io_bridge", "selector")
+    reports = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
+
+    def scheduling():
+        for msg in reversed(reports):
+            for st in msg.status:
+                if st.name.startswith("selector:"):
+                    return diagnostics.values_of(st).get("realtime")
+    probe.spin_until(lambda: scheduling() not in (None, realtime.PENDING), 30.0,
+                     "the selector's scheduling on /diagnostics")
+    logged = next(line for line in sel.output().splitlines() if "real time:" in line)
+    assert logged.endswith("real time: " + scheduling()), (logged, scheduling())
+    realtime.set_process_state(realtime.PENDING)
+    try:
+        assert realtime.diagnostic_values() == {"realtime": realtime.PENDING}
+    finally:
+        realtime._process_state = None
+
+
 def test_priority_out_of_range_is_a_programming_error():
     from hyd_msgs_util.realtime import raise_to_realtime
     with pytest.raises(ValueError):

@@ -65,7 +65,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import String, UInt8MultiArray
 from std_srvs.srv import Trigger
 
-from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util import contract, diagnostics, messages, realtime
 from hyd_msgs_util.actuator_topics import subscribe_actuator_topics
 from hyd_msgs_util.node_main import run_node
 from hyd_msgs_util.rig_errors import StartupError
@@ -267,7 +267,7 @@ class BridgeNode(Node):
         values = {**c.stats, "refused_outputs": self.outputs.refused_outputs,
                   "over_range": ",".join(over), "connected": c.connected,
                   "last_error": c.last_error, "encoder_offset_m": c.offset,
-                  "rtt_max_ms": c.rtt_max_s * 1e3}
+                  "rtt_max_ms": c.rtt_max_s * 1e3, **realtime.diagnostic_values()}
         self.pub_diag.publish(diagnostics.array(
             self.get_clock().now().to_msg(),
             diagnostics.status(f"{NODE_NAME}: Modbus I/O", level, message, values,

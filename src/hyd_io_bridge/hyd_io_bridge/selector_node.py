@@ -21,7 +21,7 @@ from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import String, UInt8, UInt8MultiArray
 from std_srvs.srv import SetBool, Trigger
 
-from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util import contract, diagnostics, messages, realtime
 from hyd_msgs_util.node_main import paced_by_the_simulator, run_node
 from hyd_msgs_util.loop_params import LOOP_CONFIG, REALTIME_CONFIG
 from hyd_msgs_util.ros_params import ParameterBinder
@@ -304,6 +304,7 @@ class SelectorNode(Node):
         lat = sorted(self._stop_latency_ns)
         st.values += [KeyValue(key=k, value=str(v)) for k, v in self._counts.items()]
         st.values.append(KeyValue(key="fenced_controller_commands", value=str(self.sel.fenced)))
+        st.values += [KeyValue(key=k, value=v) for k, v in realtime.diagnostic_values().items()]
         if lat:
             st.values.append(KeyValue(key="all_stop_reaction_max_us", value=f"{lat[-1] / 1e3:.1f}"))
         self.pub_diag.publish(diagnostics.array(self.get_clock().now().to_msg(), st))

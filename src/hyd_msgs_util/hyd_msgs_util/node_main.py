@@ -35,7 +35,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from .config_files import ConfigError
-from .realtime import freeze_heap, locked_now, raise_to_realtime
+from .realtime import PENDING, freeze_heap, locked_now, raise_to_realtime, set_process_state
 from .loop_params import CPU_AFFINITY, LOCK_MEMORY, PACED_LOCKSTEP, PRIORITY
 from .rig_errors import StartupError
 
@@ -164,11 +164,13 @@ def raise_when_up(node: Node) -> Optional[Callable[[], None]]:
     it answers a single sample -- both take a moment in which the process answers nothing (seen:
     a watchdog trip when a restarted controller locked 0.8 GiB mid-loop) -- and the `when_up` callback that
     raises it to its priority on its CPUs as its realtime.* parameters ask. The outcome goes to
-    the node's log once, a refusal as a warning, and is kept in `node.realtime_state`."""
+    the node's log once, a refusal as a warning, and is kept in `node.realtime_state` and the
+    process's realtime diagnostic (realtime.diagnostic_values: PENDING until then)."""
     request = realtime_request(node)
     if request is None:
         return None
     priority, lock, affinity = request
+    set_process_state(PENDING)
     locked = locked_now(lock)
     if priority or lock:
         freeze_heap()   # now, not when raised: by then the node may be answering samples
@@ -176,6 +178,7 @@ def raise_when_up(node: Node) -> Optional[Callable[[], None]]:
     def apply() -> None:
         report = raise_to_realtime(priority, False, affinity, freeze=False) + locked
         node.realtime_state = report.text()
+        set_process_state(node.realtime_state)
         if paced_by_the_simulator(node):
             node.get_logger().info("lockstep: normal scheduling on any CPU (paced by the "
                                    "simulator, no real time to keep)")

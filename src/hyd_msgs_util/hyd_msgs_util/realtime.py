@@ -66,6 +66,27 @@ class RealtimeReport:
         return "; ".join(parts) if parts else "normal scheduling (realtime.thread_priority 0)"
 
 
+PENDING = "pending"
+"""The realtime diagnostic of a loop process not yet raised (node_main.raise_when_up)."""
+
+_process_state: Optional[str] = None
+
+
+def set_process_state(text: str) -> None:
+    """What this process's scheduling is now: PENDING, or the raise's report (RealtimeReport.text)."""
+    global _process_state
+    _process_state = text
+
+
+def diagnostic_values() -> dict[str, str]:
+    """{"realtime": state} for the /diagnostics of a loop process -- PENDING until it has been
+    raised, then what raising did -- or {} for a process that asks for no real-time scheduling.
+    Sessions wait for the loop's processes to leave PENDING before they select a mode: until
+    then a loop process runs at the normal priority, and under load it answers late (seen: a
+    67 ms watchdog trip at the start of a run begun within the controller's first 0.6 s)."""
+    return {} if _process_state is None else {"realtime": _process_state}
+
+
 def thread_ids(pid: int = 0) -> list[int]:
     """Thread ids of process `pid` (0: this process)."""
     path = f"/proc/{pid or os.getpid()}/task"

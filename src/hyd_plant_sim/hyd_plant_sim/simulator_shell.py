@@ -26,7 +26,7 @@ from rclpy.clock import Clock as SteadyClock, ClockType
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from hyd_msgs_util import contract, diagnostics
+from hyd_msgs_util import contract, diagnostics, realtime
 from hyd_msgs_util.ros_params import ParameterBinder
 from hyd_msgs_util.sample import MeasuredSample
 from hyd_msgs_util.selector_state import SelectorWatch, state_from_status
@@ -218,6 +218,7 @@ class SimulatedRig:
             "load_setpoint_pa": sim.plant.p_l_setpoint,
             "x_m": truth["x"], "v_m_s": truth["v"],
             "p_a_pa": truth["p_A"], "p_b_pa": truth["p_B"], "p_l_pa": truth["p_L"],
+            **realtime.diagnostic_values(),
             "pump_commands": c.accepted["pump"], "refused_pump": c.refused["pump"],
             "refused_valves": c.refused["valves"], "refused_load": c.refused["load"],
             "last_refusal": c.last_refusal,

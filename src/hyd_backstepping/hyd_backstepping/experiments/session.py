@@ -28,6 +28,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
 from hyd_io_bridge.selector import LATCHED, NEVER_SAMPLED, STALE_SAMPLES
 from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util.realtime import PENDING
 from hyd_msgs_util.sample import GROUND_TRUTH_CHANNELS
 from hyd_msgs_util.selector_state import NO_STATE, RIG_RUNS
 from hyd_msgs_util.stop_causes import StopCause
@@ -90,6 +91,7 @@ class RigSession(GraphClient):
         self._sel_idle = n.create_client(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=IDLE_MODE))
         self.safety: dict[str, str] = {}
         self._heard: Optional[int] = None  # controller commands the selector received (its report)
+        self._realtime: dict[str, str] = {}  # node -> its process's scheduling (its "realtime" report)
         self.resets: list[tuple[StopCause, str]] = []
         """Every latched all-stop this session reset: (code, cause) -- a job's summary counts them."""
         self.log = print
@@ -125,6 +127,9 @@ class RigSession(GraphClient):
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:  # taken also when not recording: wait_for_graph looks for it
+            scheduling = diagnostics.values_of(st).get("realtime")
+            if scheduling is not None:
+                self._realtime[st.name.split(":")[0]] = scheduling
             if st.name.startswith("selector:"):
                 self._heard = int(diagnostics.values_of(st).get("controller_commands", -1))
             if st.name.startswith(self.controller + ":"):
@@ -148,6 +153,16 @@ class RigSession(GraphClient):
             self.spin_until(client.services_are_ready, timeout, f"{node} to come up")
         self.spin_until(lambda: bool(self.rec.controller), timeout, "a controller report")
         self.spin_until(lambda: bool(self.safety), timeout, "the selector's safety state")
+        # The loop's processes at their scheduling: a loop node raises itself to its real-time
+        # priority 0.5 s after it is up (node_main.raise_when_up); until then it runs at the
+        # normal priority, and a run started then answers late under load (seen: the first
+        # run of a fresh real-time graph tripped a 50 ms watchdog -- "none for 67 ms").
+        loop = (SIM_NODE, SELECTOR_NODE, self.controller)
+        self.spin_until(
+            lambda: all(self._realtime.get(n, PENDING) != PENDING for n in loop)
+            and PENDING not in self._realtime.values(), timeout,
+            lambda: "the loop's processes raised to their scheduling (reported: "
+                    f"{ {n: self._realtime.get(n, 'nothing yet') for n in loop} })")
         # Up is not connected: until the selector has discovered the controller's publisher it
         # hears nothing, and in automatic operation its watchdog trips (seen after a controller
         # change under load, in the middle of the next run). Wait until its count of controller

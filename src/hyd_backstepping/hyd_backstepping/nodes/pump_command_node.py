@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
-from hyd_msgs_util import contract, diagnostics, messages
+from hyd_msgs_util import contract, diagnostics, messages, realtime
 from hyd_msgs_util.loop_params import RATE_DEF, REALTIME_DEFS
 from hyd_msgs_util.ros_params import ParamDef, ParameterBinder
 from hyd_msgs_util.series_publisher import SeriesPublisher
@@ -213,4 +213,4 @@ class PumpCommandNode(Node):
         self.pub_diag.publish(diagnostics.array(
             self.get_clock().now().to_msg(),
             diagnostics.status(f"{self.role.node_name}: {self.role.label}", level, message,
-                               values)))
+                               {**values, **realtime.diagnostic_values()})))
