@@ -12,7 +12,8 @@ import os
 
 import pytest
 from support.isolation import DOMAIN_ID, node_echo
-from support.edge_testing import SELECTOR_PARAMS, settled, ALLOWED, REFUSED, Operator, check_the_stop, figures, hears, kill_selector_mid_move
+from support.edge_testing import SELECTOR_PARAMS, settled, ALLOWED, REFUSED, Operator, check_the_stop, figures, hears, kill_selector_mid_move, \
+    last_verdict
 from sensor_msgs.msg import JointState
 
 from hyd_msgs_util import contract, diagnostics, messages
@@ -45,8 +46,12 @@ def test_bridge_refuses_zeroing_and_the_offset_while_the_selector_runs(modbus_gr
     op = Operator(probe)
     op.manual_on_and_unlatched()
     op.mode(1)
+    # (what the selector said then goes into a timeout: a trip meanwhile -- its mode 2 --
+    # allows moving the rig, and the cause tells which)
     probe.spin_until(lambda: hears(br, REFUSED) and hears(rig, REFUSED), 5.0,
-                     "the bridge and the virtual rig hearing mode 1")
+                     lambda: f"the bridge and the virtual rig hearing mode 1 (selector: "
+                             f"{op.values()}; bridge: {last_verdict(br)!r}; virtual rig: "
+                             f"{last_verdict(rig)!r})")
     reply = op.trigger("/hyd/io/zero_encoder")
     assert not reply.success and "mode 1" in reply.message, reply.message
     refusals = [reply.message]

@@ -109,6 +109,12 @@ def hears(proc, verdict: str, after: int = 0) -> bool:
     return verdict in out and out.rfind(verdict) == max(out.rfind(ALLOWED), out.rfind(REFUSED))
 
 
+def last_verdict(proc) -> str:
+    """The node's newest log line with a verdict on moving the rig ('' if none yet)."""
+    lines = [ln for ln in proc.output().splitlines() if ALLOWED in ln or REFUSED in ln]
+    return lines[-1] if lines else ""
+
+
 def kill_selector_mid_move(op: Operator, selector, edge: str, edge_proc, timeout_s: float,
                            zero_key: str) -> dict:
     """Drive at MANUAL_V in mode 1, SIGKILL the selector, wait for the edge's timeout report

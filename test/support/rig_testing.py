@@ -55,8 +55,10 @@ class Probe:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.01)
 
-    def spin_until(self, condition: Callable[[], bool], timeout: float, what: str = "") -> None:
-        """Spin until `condition()` holds; AssertionError naming `what` after `timeout` seconds."""
+    def spin_until(self, condition: Callable[[], bool], timeout: float,
+                   what: "str | Callable[[], str]" = "") -> None:
+        """Spin until `condition()` holds; AssertionError naming `what` after `timeout` seconds
+        (a text, or a function giving it then: what the wait saw last goes into the error)."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if condition():
@@ -64,7 +66,8 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.01)
         if condition():
             return
-        raise AssertionError(f"timed out after {timeout:g} s waiting for {what or condition}")
+        said = what() if callable(what) else what
+        raise AssertionError(f"timed out after {timeout:g} s waiting for {said or condition}")
 
     def wait_future(self, future, timeout: float, what: str = "a reply"):
         self.spin_until(future.done, timeout, what)

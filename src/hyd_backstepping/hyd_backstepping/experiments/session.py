@@ -91,6 +91,7 @@ class RigSession(GraphClient):
         self._sel_idle = n.create_client(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=IDLE_MODE))
         self.safety: dict[str, str] = {}
         self._heard: Optional[int] = None  # controller commands the selector received (its report)
+        self._heard_at = 0.0  # monotonic [s] of the selector's newest report
         self._realtime: dict[str, str] = {}  # node -> its process's scheduling (its "realtime" report)
         self.resets: list[tuple[StopCause, str]] = []
         """Every latched all-stop this session reset: (code, cause) -- a job's summary counts them."""
@@ -132,6 +133,7 @@ class RigSession(GraphClient):
                 self._realtime[st.name.split(":")[0]] = scheduling
             if st.name.startswith("selector:"):
                 self._heard = int(diagnostics.values_of(st).get("controller_commands", -1))
+                self._heard_at = time.monotonic()
             if st.name.startswith(self.controller + ":"):
                 self.rec.controller = diagnostics.values_of(st)
                 self.rec.controller_stamp = messages.ns_from_time(msg.header.stamp)
@@ -185,7 +187,14 @@ class RigSession(GraphClient):
         wall-clock watchdog with no answer ever heard -- "last answer for the sample of none")."""
         self.spin_until(lambda: self._heard is not None, timeout, "a selector report")
         mark = self._heard
-        self.spin_until(lambda: self._heard > mark, timeout, f"the selector to hear {node}")
+
+        def seen() -> str:   # what a timeout says: was the selector silent, or the controller?
+            c = self.rec.controller
+            return (f"the selector to hear {node} (its count of controller commands {self._heard}, "
+                    f"unchanged; its newest report {time.monotonic() - self._heard_at:.1f} s ago; "
+                    f"the controller's newest: commands {c.get('commands')}, fault "
+                    f"{c.get('fault')!r}, realtime {self._realtime.get(node)!r})")
+        self.spin_until(lambda: self._heard > mark, timeout, seen)
 
     def wait_for_nodes(self, nodes: Sequence[str], timeout: float = 60.0) -> None:
         """Until these nodes' parameter services answer, and the selector's safety state is in."""
