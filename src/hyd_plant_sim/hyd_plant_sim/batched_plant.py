@@ -87,9 +87,6 @@ class BatchState:
     alpha: np.ndarray
     alpha_dot: np.ndarray
 
-    def as_list(self) -> list[np.ndarray]:
-        return [self.x, self.v, self.p_a, self.p_b, self.p_l, self.alpha, self.alpha_dot]
-
 
 class BatchedPlant:
     """PlantModel in mode 1 over columns; `step(u, h)` advances all of them."""

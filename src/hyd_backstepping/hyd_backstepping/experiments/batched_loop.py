@@ -21,6 +21,7 @@ import numpy as np
 
 from hyd_plant_sim.batched_plant import BatchedPlant
 from hyd_plant_sim.batched_sensors import BatchedSensors
+from hyd_plant_sim.plant_model import P_B_REST_DEFAULT_MARGIN
 from hyd_plant_sim.rig_params import RigParams
 from hyd_plant_sim.sensors import SensorConfig
 
@@ -121,7 +122,7 @@ def _one_run(cols: Sequence[Column], i: int, ctrl: BatchedBackstepping, n: int, 
     plant = BatchedPlant([c.plant for c in cols])
     sensors = BatchedSensors([c.sensors for c in cols])
     load = np.array([c.load_pressure for c in cols])
-    p_b0 = np.array([c.plant.cracking_pressure - 0.05e5 for c in cols])
+    p_b0 = np.array([c.plant.cracking_pressure - P_B_REST_DEFAULT_MARGIN for c in cols])
     by_traj: dict[int, np.ndarray] = {}
     for c in cols:
         t = c.trajectories[i]
