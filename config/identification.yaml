@@ -10,6 +10,11 @@ relay_identification:
     move:
       position_gain: 5000.0 # V/m, P controller that brings the piston to each set position
       timeout_s: 60.0       # s, to reach rest there (the full stroke takes ~40 s at full flow)
+      profile: p            # p: the P controller at full flow (the fastest: 60.7 s for the
+                            # sweep); smooth: a trapezoidal path within speed and acceleration,
+                            # its speed fed forward (61.8 s at 12.5 mm/s, 0.2 m/s^2; README)
+      speed: 0.0125         # m/s, the smooth path's cruise (full flow: 12.7 mm/s)
+      acceleration: 0.2     # m/s^2, the smooth path's acceleration and deceleration
     rest:
       band: 5.0e-5          # m, |x - x_set| within this ...
       time_s: 0.3           # s, ... for this long = at rest; the mean command then is the relay bias

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from hyd_backstepping.identification.on_simulator import run_sweep
-from hyd_backstepping.identification.sweep import (ABORTED, DONE, IdentificationSettings, RelaySweep,
-                                             fit_over_positions)
+from hyd_backstepping.identification.sweep import (ABORTED, DONE, IdentificationSettings, MoveProfile,
+                                                  RelaySweep, fit_over_positions)
 from hyd_backstepping.identification.limit_cycle import (DetectorSettings, OnlineDetector, fit_limit_cycle,
                                           level_crossings, limit_cycle_from_signal)
 from hyd_backstepping.identification.relay import (RelayFeedback, critical_frequency, critical_gain,
@@ -134,6 +134,62 @@ def test_sweep_on_the_simulated_rig_matches_the_true_limit_cycle_within_3_percen
     # the natural frequency depends on position: the cycle is slower towards the far end
     periods = [r.t_crit for r in sweep.results]
     assert periods[0] < periods[1] < periods[2]
+
+
+def test_move_profile_is_continuous_within_its_speed_and_acceleration_and_ends_at_rest():
+    dt = 1e-3
+    for start, end, v_max, a in ((0.25, 0.05, 0.0125, 0.2), (0.10, 0.10 + 2e-4, 0.0125, 0.2),
+                                 (0.30, 0.30, 0.01, 0.1)):
+        prof = MoveProfile(start, end, 1.0, v_max, a)
+        t = 1.0 + np.arange(-5, int(prof.duration / dt) + 10) * dt
+        x, v = np.array([prof.at(tk) for tk in t]).T
+        assert x[0] == start and x[-1] == end and v[0] == 0.0 and v[-1] == 0.0
+        assert np.all(np.abs(v) <= v_max + 1e-12)
+        assert np.all(np.abs(np.diff(v)) <= a * dt + 1e-9)            # bounded acceleration
+        assert np.all(np.abs(np.diff(x)) <= v_max * dt + 1e-12)       # continuous position
+        assert np.allclose(np.diff(x) / dt, 0.5 * (v[1:] + v[:-1]), atol=a * dt)  # v is x's rate
+        assert np.all(np.sign(np.diff(x)) * np.sign(end - start) >= 0)   # no overshoot
+    # the long move cruises at v_max; the short one is a triangle below it
+    assert MoveProfile(0.25, 0.05, 0.0, 0.0125, 0.2).duration == pytest.approx(0.2 / 0.0125 + 0.0125 / 0.2)
+    assert MoveProfile(0.1, 0.1002, 0.0, 0.0125, 0.2).duration == pytest.approx(2 * math.sqrt(2e-4 / 0.2))
+
+
+def test_smooth_moves_keep_the_relay_results_and_follow_their_path():
+    """The moves along the smooth path (slower than full flow here, 8 mm/s, so that the bound
+    tells it from the P controller's 12.7 mm/s): T_crit and A_osc as accurate as with the P moves
+    (within 3 % of the true limit cycle; T_crit also of the P sweep's), the piston's speed near the
+    path's, not at full flow."""
+    positions = (0.05, 0.25, 0.45)
+    p_sweep, *_ = run_sweep(IdentificationSettings(positions=positions))
+    smooth = IdentificationSettings(positions=positions, move_profile="smooth", move_speed=0.008)
+    along = []   # per step: on the path, past its first 0.3 s (the relay's swing has died out)
+
+    def on_step(k, sw):
+        along.append(sw.state == "move" and sw.profile is not None
+                     and 0.3 < k * 1e-3 - sw.profile.t0 < sw.profile.duration)
+    sweep, t, x_true, _ = run_sweep(smooth, on_step=on_step)
+    assert sweep.state == DONE, sweep.reason
+    moving = np.array(along + [False] * (len(t) - 1 - len(along)))
+    v = np.diff(x_true) / np.diff(t)
+    # the P term adds what the feed-forward misses (seen: up to 8.9 mm/s catching up a lag of
+    # 0.4 mm): bounded by the path's speed and well below the full flow the P moves run at
+    full_flow = smooth.speed_per_volt * 10.0
+    assert 0.008 * 0.9 < np.max(np.abs(v[moving])) < 0.75 * full_flow
+    _, tp, xp, _ = run_sweep(IdentificationSettings(positions=positions[:2]))
+    assert np.max(np.abs(np.diff(xp) / np.diff(tp))) > 0.95 * full_flow
+    for r, rp in zip(sweep.results, p_sweep.results, strict=True):
+        lc = r.limit_cycle
+        window = (t >= lc.t_start) & (t < lc.t_end)
+        true = limit_cycle_from_signal(t[window], x_true[window])
+        assert lc.period == pytest.approx(true.period, rel=0.03), r.position
+        assert lc.amplitude == pytest.approx(true.amplitude, rel=0.03), r.position
+        # the cycle itself may differ from the P sweep's a little (at 0.05 m: 129 against
+        # 122 um -- the bias measured at rest after another approach); the period does not
+        assert lc.period == pytest.approx(rp.t_crit, rel=0.03), r.position
+    with pytest.raises(ValueError, match="move profile"):
+        RelaySweep(IdentificationSettings(move_profile="bang-bang"))
+    with pytest.raises(ValueError, match="exceeds the full flow"):
+        RelaySweep(IdentificationSettings(move_profile="smooth", move_speed=0.02))
 
 
 def test_sweep_aborts_on_leaving_the_band_and_on_request_and_then_commands_zero():

@@ -3,7 +3,11 @@
 `RelaySweep` is the whole experiment as a state machine fed one measured sample per period; it
 returns the pump command for that sample. For each set position in turn:
 
-  move   -- a P controller (saturated, `position_gain`) brings the piston to the set position;
+  move   -- a P controller (saturated, `position_gain`) brings the piston to the set position:
+            at full flow (`move_profile` "p"), or along a smooth feasible path (`move_profile`
+            "smooth": a trapezoidal velocity profile within `move_speed` and
+            `move_acceleration`, its speed fed forward through `speed_per_volt`, the P term
+            correcting what the feed-forward misses -- MoveProfile);
   rest   -- the error stays within `rest_band` for `rest_time`; the mean command over that time is
             the bias that holds the piston against the load (the relay swings about it);
   relay  -- RelayFeedback(M, eps, bias) in place of the controller; an OnlineDetector decides when
@@ -21,6 +25,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from hyd_plant_sim.rig_params import default_rig_params
+
 from hyd_msgs_util.text_topics import (MOVE, RELAY, REST, SWEEP_ABORTED, SWEEP_DONE, SWEEP_IDLE,
                                       IdentificationProgress)
 
@@ -30,6 +36,49 @@ from hyd_backstepping.identification.relay import PidGains, RelayFeedback, criti
 
 # the sweep's states; those at a position are the progress topic's phase words (text_topics)
 IDLE, DONE, ABORTED = "idle", "done", "aborted"
+MOVE_PROFILES = ("p", "smooth")
+
+
+@dataclass(frozen=True)
+class MoveProfile:
+    """A trapezoidal velocity profile from `start` to `end` [m] beginning at `t0` [s]: constant
+    acceleration `a` [m/s^2] up to `v_max` [m/s] (a triangle if the distance is too short),
+    cruise, and the mirror-image deceleration -- position and velocity continuous, the
+    acceleration bounded: a path the pump can follow with headroom for the correction."""
+
+    start: float
+    end: float
+    t0: float
+    v_max: float
+    a: float
+
+    @property
+    def _v(self) -> float:   # the peak speed reached [m/s]
+        return min(self.v_max, math.sqrt(abs(self.end - self.start) * self.a))
+
+    @property
+    def duration(self) -> float:
+        """s from t0 to the end of the move."""
+        d, v = abs(self.end - self.start), self._v
+        return 0.0 if d == 0.0 else d / v + v / self.a
+
+    def at(self, t: float) -> tuple[float, float]:
+        """(position [m], velocity [m/s]) at time t [s]; the end point, at rest, after it."""
+        d, v, a = abs(self.end - self.start), self._v, self.a
+        sign = 1.0 if self.end >= self.start else -1.0
+        tau, total = t - self.t0, self.duration
+        if d == 0.0 or tau >= total:
+            return self.end, 0.0
+        tau = max(tau, 0.0)
+        ramp = v / a
+        if tau < ramp:
+            s, ds = 0.5 * a * tau ** 2, a * tau
+        elif tau < total - ramp:
+            s, ds = 0.5 * v * ramp + v * (tau - ramp), v
+        else:
+            left = total - tau
+            s, ds = d - 0.5 * a * left ** 2, a * left
+        return self.start + sign * s, sign * ds
 
 
 @dataclass
@@ -40,6 +89,12 @@ class IdentificationSettings:
     amplitude: float = 10.0         # V, relay amplitude M
     hysteresis: float = 0.0         # m, relay hysteresis eps
     position_gain: float = 5000.0   # V/m, P controller for moving to a set position
+    move_profile: str = "p"         # "p": P at full flow; "smooth": MoveProfile + feed-forward
+    move_speed: float = 0.0125      # m/s, the smooth profile's cruise (full flow: ~12.7 mm/s)
+    move_acceleration: float = 0.2  # m/s^2, its acceleration and deceleration
+    speed_per_volt: float = field(default_factory=lambda: default_rig_params().max_speed / 10.0)
+    """m/s per V: the rig's piston speed per volt of pump command (full flow at 10 V), for the
+    smooth profile's feed-forward"""
     rest_band: float = 50e-6        # m, |e| within this ...
     rest_time: float = 0.3          # s, ... for this long = at rest
     move_timeout: float = 30.0      # s, to reach rest at a set position
@@ -60,6 +115,14 @@ class IdentificationSettings:
             return "hysteresis must be >= 0 and below the band"
         if self.rest_band <= 0.0 or self.rest_band >= self.band:
             return "rest band must be > 0 and below the band"
+        if self.move_profile not in MOVE_PROFILES:
+            return f"move profile must be one of {', '.join(MOVE_PROFILES)}"
+        if not (self.move_speed > 0.0 and self.move_acceleration > 0.0
+                and self.speed_per_volt > 0.0):
+            return "move speed, acceleration and speed per volt must be > 0"
+        if self.move_profile == "smooth" and self.move_speed > self.speed_per_volt * self.u_limit:
+            return (f"move speed {self.move_speed * 1e3:g} mm/s exceeds the full flow "
+                    f"{self.speed_per_volt * self.u_limit * 1e3:.3g} mm/s")
         return ""
 
 
@@ -140,6 +203,8 @@ class RelaySweep:
         self._rest_u: list[float] = []
         self._relay: Optional[RelayFeedback] = None
         self.detector: Optional[OnlineDetector] = None
+        self.profile: Optional[MoveProfile] = None   # the smooth move under way
+        self._x_last = math.nan   # m, the newest measured position
         self.t_start: Optional[float] = None
         self.t_last = 0.0
 
@@ -186,9 +251,10 @@ class RelaySweep:
         """The pump command [V] for the sample (t [s], measured x [m])."""
         if self.t_start is None:
             self.t_start = t
-            self._enter(MOVE, t)
+            self._enter(MOVE, t, x)
             self._pos_t0 = t
         self.t_last = t
+        self._x_last = x
         if not self.active:
             return 0.0
         if not (math.isfinite(t) and math.isfinite(x)):
@@ -196,6 +262,8 @@ class RelaySweep:
             return 0.0
         e = self.target - x
         if self.state == MOVE:
+            if self.profile is not None and t < self.profile.t0 + self.profile.duration:
+                return self._follow(t, x)
             if abs(e) <= self.s.rest_band:
                 self._enter(REST, t)
             elif t - self._phase_t0 > self.s.move_timeout:
@@ -206,7 +274,7 @@ class RelaySweep:
         if self.state == REST:
             u = self._p(e)
             if abs(e) > self.s.rest_band:
-                self._enter(MOVE, t)
+                self._enter(MOVE, t, x)
                 return u
             self._rest_u.append(u)
             if t - self._phase_t0 >= self.s.rest_time:
@@ -225,17 +293,31 @@ class RelaySweep:
             return 0.0
         if state == "converged":
             self._finish_position(t)
-            return self._p(self.target - x) if self.active else 0.0
+            if not self.active:
+                return 0.0
+            return self._follow(t, x) if self.profile is not None else self._p(self.target - x)
         return u
 
     def _p(self, e: float) -> float:
         lim = self.s.u_limit
         return max(-lim, min(lim, self.s.position_gain * e))
 
-    def _enter(self, state: str, t: float) -> None:
+    def _follow(self, t: float, x: float) -> float:
+        """The smooth move: the profile's speed fed forward, plus P on the error to its path."""
+        r, v = self.profile.at(t)
+        lim = self.s.u_limit
+        return max(-lim, min(lim, v / self.s.speed_per_volt + self.s.position_gain * (r - x)))
+
+    def _enter(self, state: str, t: float, x: Optional[float] = None) -> None:
         self.state, self._phase_t0 = state, t
         if state == REST:
             self._rest_u = []
+        if state == MOVE:
+            # a smooth move starts from where the piston is measured now
+            self.profile = None
+            if self.s.move_profile == "smooth" and x is not None:
+                self.profile = MoveProfile(x, self.target, t, self.s.move_speed,
+                                           self.s.move_acceleration)
 
     def _start_relay(self, t: float) -> None:
         bias = float(np.mean(self._rest_u)) if self._rest_u else 0.0
@@ -258,7 +340,7 @@ class RelaySweep:
         if self.index >= len(self.s.positions):
             self.state = DONE
         else:
-            self._enter(MOVE, t)
+            self._enter(MOVE, t, self._x_last)
 
     def fits(self) -> Optional[SweepFits]:
         return fit_over_positions(self.results)

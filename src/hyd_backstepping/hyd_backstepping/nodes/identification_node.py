@@ -41,7 +41,8 @@ from hyd_msgs_util.text_topics import encode_result
 from hyd_backstepping.control.loop import Answer, PumpCommandLoop
 from hyd_backstepping.control.loop_sweep import SweepLaw
 from hyd_backstepping.identification import result as result_file
-from hyd_backstepping.identification.sweep import ABORTED, DONE, IdentificationSettings, PositionResult
+from hyd_backstepping.identification.sweep import ABORTED, DONE, MOVE_PROFILES, IdentificationSettings, \
+    PositionResult
 from hyd_backstepping.identification.limit_cycle import DetectorSettings
 from hyd_backstepping.nodes.pump_command_node import PumpCommandNode, PumpCommandRole
 
@@ -60,6 +61,10 @@ PARAM_DEFS = (
     ParamDef("move.position_gain", "P gain that brings the piston to a set position", "V/m",
              100.0, 1e6),
     ParamDef("move.timeout_s", "time to reach rest at a set position", "s", 1.0, 600.0),
+    ParamDef("move.profile", "p: P at full flow; smooth: trapezoidal path, speed fed forward",
+             kind=str, choices=MOVE_PROFILES),
+    ParamDef("move.speed", "the smooth path's cruise speed (below full flow)", "m/s", 1e-4, 0.05),
+    ParamDef("move.acceleration", "the smooth path's acceleration", "m/s^2", 1e-3, 10.0),
     ParamDef("rest.band", "at rest: |x - x_set| within this ...", "m", 1e-6, 1e-3),
     ParamDef("rest.time_s", "... for this long", "s", 0.0, 10.0),
     ParamDef("band", "the relay test aborts beyond this from the set position", "m", 1e-4, 0.05),
@@ -87,6 +92,8 @@ def settings_from(v: Mapping[str, Any]) -> IdentificationSettings:
     return IdentificationSettings(
         positions=tuple(float(p) for p in v["positions"]), amplitude=v["relay.amplitude"],
         hysteresis=v["relay.hysteresis"], position_gain=v["move.position_gain"],
+        move_profile=v["move.profile"], move_speed=v["move.speed"],
+        move_acceleration=v["move.acceleration"],
         rest_band=v["rest.band"], rest_time=v["rest.time_s"], move_timeout=v["move.timeout_s"],
         band=v["band"], damping_position_unit=v["damping_position_unit"],
         detector=DetectorSettings(
