@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from hyd_backstepping.identification.on_simulator import run_sweep
-from hyd_backstepping.identification.sweep import (ABORTED, DONE, IdentificationSettings, MoveProfile,
+from hyd_backstepping.identification.move_profile import MoveProfile
+from hyd_backstepping.identification.sweep import (ABORTED, DONE, IdentificationSettings,
                                                   RelaySweep, fit_over_positions)
 from hyd_backstepping.identification.limit_cycle import (DetectorSettings, OnlineDetector, fit_limit_cycle,
                                           level_crossings, limit_cycle_from_signal)
