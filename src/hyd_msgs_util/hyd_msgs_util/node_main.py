@@ -108,27 +108,32 @@ def spin_until_shutdown(executor: Executor, done=None,
     # A stop completes the spin's Future from inside the executor: the EventsExecutor's timed
     # spin does not return while events keep coming, and in a composed lockstep loop every
     # callback makes the next event -- SIGINT went unheeded there (a paced composed graph ran
-    # on until SIGKILL; the unpaced one took 2 s).
+    # on until SIGKILL; the unpaced one took 2 s). `when_up` is called from there too, for the
+    # same reason (called after the spin returned, it never ran in a composed lockstep graph:
+    # its realtime diagnostic stayed "pending").
     nodes = executor.get_nodes()
+    due = [when_up]
+
+    def up_if_due() -> None:
+        if due[0] is not None and time.monotonic() >= up_at:
+            f, due[0] = due[0], None
+            f()
+
+    def tick() -> None:
+        if STOP.is_set() and not until.done():
+            until.set_result(None)
+        up_if_due()
+
     stop_timer = None
     if nodes:
-        stop_timer = nodes[0].create_timer(
-            0.1, lambda: STOP.is_set() and not until.done() and until.set_result(None),
-            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        stop_timer = nodes[0].create_timer(0.1, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
     try:
-        _spin(executor, until, up_at, when_up)
+        while not STOP.is_set() and rclpy.ok() and not until.done():
+            executor.spin_until_future_complete(until, timeout_sec=0.1)
+            up_if_due()   # (an executor without nodes has no timer)
     finally:
         if stop_timer is not None:
             nodes[0].destroy_timer(stop_timer)
-
-
-def _spin(executor: Executor, until: Future, up_at: Optional[float],
-          when_up: Optional[Callable[[], None]]) -> None:
-    while not STOP.is_set() and rclpy.ok() and not until.done():
-        executor.spin_until_future_complete(until, timeout_sec=0.1)
-        if up_at is not None and time.monotonic() >= up_at:
-            up_at = None
-            when_up()
 
 
 def paced_by_the_simulator(node: Node) -> bool:
