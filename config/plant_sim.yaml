@@ -18,7 +18,8 @@ plant_sim:
       p_b: 1.98e5            # Pa abs, chamber B at rest: just below the valve's 2.04 bar cracking pressure
       pattern: [0, 0, 0, 0, 0, 0, 0]   # valves at power-up: de-energised (in no mode: ports blocked)
     sensors:
-      seed: 1                # noise stream seed: equal seeds repeat a run exactly (read-only)
+      seed: 1                # noise stream seed: equal seeds give the same stream (read-only);
+                             # over the graph a run takes it from wherever the stream is then
       # encoder step and calibrated offset, ADC counts and gains: config/sensors.yaml (shared)
       encoder_raw_offset: 0.1234   # m, what the simulated encoder reads at x = 0: the rig's truth, which
                                    # the calibration (sensors.encoder_offset) matches (read-only)
