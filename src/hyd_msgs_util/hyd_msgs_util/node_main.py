@@ -169,7 +169,7 @@ def raise_when_up(node: Node) -> Optional[Callable[[], None]]:
     it answers a single sample -- both take a moment in which the process answers nothing (seen:
     a watchdog trip when a restarted controller locked 0.8 GiB mid-loop) -- and the `when_up` callback that
     raises it to its priority on its CPUs as its realtime.* parameters ask. The outcome goes to
-    the node's log once, a refusal as a warning, and is kept in `node.realtime_state` and the
+    the node's log once, a refusal as a warning, and is kept as the
     process's realtime diagnostic (realtime.diagnostic_values: PENDING until then)."""
     request = realtime_request(node)
     if request is None:
@@ -182,8 +182,7 @@ def raise_when_up(node: Node) -> Optional[Callable[[], None]]:
 
     def apply() -> None:
         report = raise_to_realtime(priority, False, affinity, freeze=False) + locked
-        node.realtime_state = report.text()
-        set_process_state(node.realtime_state)
+        set_process_state(report.text())
         if paced_by_the_simulator(node):
             node.get_logger().info("lockstep: normal scheduling on any CPU (paced by the "
                                    "simulator, no real time to keep)")
