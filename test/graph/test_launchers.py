@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from hyd_backstepping.graph.spec import CONTROLLERS, GraphError, graph_nodes
+from hyd_backstepping.graph.spec import CONTROLLERS, RIG_SIDE, GraphError, graph_nodes
 from hyd_msgs_util import contract
 from hyd_msgs_util.launcher import NodeProcess, find_executable
 
@@ -41,6 +41,39 @@ def test_graph_variants():
         find_executable("hyd_backstepping", exe)
 
 
+def test_graph_sides_split_it_between_a_rig_pc_and_a_control_pc():
+    """Issue 16: the rig side holds the plant's edge and the selector (the all-stop never
+    depends on the network), the control side everything else; together the whole graph, in
+    its start order."""
+    kinds = dict(recorder_params={"output_dir": "x"}, desk_params={})
+    for variant in ({}, {"virtual_rig": True}, {"lockstep": True, "paced": True},
+                    {"controller": "identification"}):
+        whole = graph_nodes(**variant, **kinds)
+        rig = graph_nodes(**variant, **kinds, side="rig")
+        control = graph_nodes(**variant, **kinds, side="control")
+        assert sorted(rig + control, key=whole.index) == whole
+        assert {s.executable for s in rig} <= RIG_SIDE
+        assert "selector" in {s.executable for s in rig}
+        assert not {s.executable for s in control} & RIG_SIDE
+    assert [s.executable for s in graph_nodes(virtual_rig=True, side="rig")] == [
+        "virtual_rig", "io_bridge", "selector"]
+    assert [s.executable for s in graph_nodes(side="control", **kinds)] == [
+        "recorder", "reference", "controller", "control_desk"]
+    with pytest.raises(GraphError, match="cannot be split"):
+        graph_nodes(composed=True, side="rig")
+    with pytest.raises(GraphError, match="unknown side"):
+        graph_nodes(side="both")
+
+
+def test_main_job_runs_on_the_control_side_only(capsys):
+    from hyd_backstepping.jobs.main_job import _options
+    assert _options(["--side", "control"]).side == "control"
+    with pytest.raises(SystemExit) as exc:
+        _options(["--side", "rig"])
+    assert exc.value.code == 2
+    assert "graph --side rig" in capsys.readouterr().err
+
+
 def test_launch_file_is_installed_and_builds_its_nodes_from_graph_spec():
     installed = find_executable("hyd_backstepping", "graph").parents[2] / "share/hyd_backstepping/launch"
     assert (installed / LAUNCH.name).read_text() == LAUNCH.read_text()
@@ -54,7 +87,7 @@ def test_launch_file_is_installed_and_builds_its_nodes_from_graph_spec():
     # its arguments are the graph variants the process launcher offers
     args = next(n for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "ARGUMENTS")
     keys = {k.value for k in args.value.keys}
-    assert {"lockstep", "virtual_rig", "composed", "controller", "record"} <= keys
+    assert {"lockstep", "virtual_rig", "composed", "controller", "record", "side"} <= keys
 
 
 def test_process_launcher_starts_the_graph_and_stops_every_node_on_ctrl_c(probe):

@@ -2,14 +2,16 @@
 
     ros2 launch hyd_backstepping hyd_rig.launch.py [lockstep:=true [paced:=true]] [virtual_rig:=true]
         [composed:=true] [controller:=backstepping|pid|identification] [record:=<dir>]
-        [desk:=true]
+        [desk:=true] [side:=all|rig|control]
         [params_file:=<your overrides.yaml>] [config_dir:=<dir with config/*.yaml>]
 
 Starts the nodes hyd_backstepping.graph.spec.graph_nodes lists -- the same ones, with the same
 parameters, as the process launcher `ros2 run hyd_backstepping graph` (which needs no launch
 tools). Each node reads its defaults from the config files (share/hyd_msgs_util/config/, or
 `config_dir`); `params_file` (ROS parameter-file format) overrides them for every node it names.
-Discovery stays on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE is set in the environment.
+Discovery stays on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE is set in the environment;
+`side:=rig` / `side:=control` start one machine's part of a graph across two (README, "Two
+machines": set ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET or ROS_STATIC_PEERS on both).
 The rig stays in mode 2 until a mode is selected.
 """
 from launch import LaunchDescription
@@ -27,6 +29,7 @@ ARGUMENTS = {
     "controller": ("backstepping", "backstepping, pid or identification"),
     "record": ("", "record the graph's topics into a bag under this directory ('' = no)"),
     "desk": ("false", "the operator's web control desk too (http://127.0.0.1:8090/)"),
+    "side": ("all", "all, or one machine's part of a graph across two: rig or control"),
     "params_file": ("", "a ROS parameter file overriding the config defaults ('' = none)"),
     "config_dir": ("", "directory of the config/*.yaml defaults ('' = the installed ones)"),
 }
@@ -47,7 +50,7 @@ def _nodes(context):
                         virtual_rig=_flag(arg["virtual_rig"]), controller=arg["controller"],
                         recorder_params={"output_dir": record, "prefix": "graph"} if record else None,
                         desk_params={} if _flag(arg["desk"]) else None,
-                        paced=_flag(arg["paced"]))
+                        paced=_flag(arg["paced"]), side=arg["side"])
     actions = []
     if arg["config_dir"]:
         actions.append(SetEnvironmentVariable("HYD_RIG_CONFIG_DIR", arg["config_dir"]))

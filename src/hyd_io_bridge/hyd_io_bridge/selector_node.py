@@ -22,6 +22,7 @@ from std_msgs.msg import String, UInt8, UInt8MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from hyd_msgs_util import contract, diagnostics, messages, realtime
+from hyd_msgs_util.age_window import AgeWindow
 from hyd_msgs_util.node_main import paced_by_the_simulator, run_node
 from hyd_msgs_util.loop_params import LOOP_CONFIG, REALTIME_CONFIG
 from hyd_msgs_util.ros_params import ParameterBinder
@@ -56,6 +57,7 @@ class SelectorNode(Node):
         self._sent_pattern = None
         self._sent_load = None
         self._stop_latency_ns = []   # request -> 0 V published, per all-stop [ns]
+        self._ages = AgeWindow(10_000)  # controller commands' ages on arrival, the newest 10 s
         # "commands": pump commands sent; "controller_commands": the controller's received (a
         # session waits for these to know the selector hears a newly started controller)
         self._counts = {"commands": 0, "controller_commands": 0, "stops": 0, "resets": 0,
@@ -211,6 +213,7 @@ class SelectorNode(Node):
             self._stop(f"bad controller command: {exc}", StopCause.BAD_INPUT)
             return
         self._counts["controller_commands"] += 1
+        self._ages.add((self._now() - stamp) / NS_PER_S)
         self._emit(self.sel.on_controller(stamp, u, self._now(), time.monotonic()))
 
     def _on_manual(self, msg: JointState) -> None:
@@ -307,6 +310,9 @@ class SelectorNode(Node):
         st.values += [KeyValue(key=k, value=v) for k, v in realtime.diagnostic_values().items()]
         if lat:
             st.values.append(KeyValue(key="all_stop_reaction_max_us", value=f"{lat[-1] / 1e3:.1f}"))
+        # the loop's latency (a controller command's arrival minus its sample's stamp, the
+        # newest 10 s): across a network it shows what the link adds (README, "Two machines")
+        st.values += [KeyValue(key=k, value=v) for k, v in self._ages.summary_ms().items()]
         self.pub_diag.publish(diagnostics.array(self.get_clock().now().to_msg(), st))
 
 

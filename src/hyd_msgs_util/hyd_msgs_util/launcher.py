@@ -49,11 +49,14 @@ class NodeProcess:
 
     def __init__(self, package: str, executable: str, ros_args: Sequence[str] = (),
                  name: Optional[str] = None, env: Optional[Mapping[str, str]] = None,
-                 echo: Optional[IO[str]] = sys.stdout, args: Sequence[str] = ()):
+                 echo: Optional[IO[str]] = sys.stdout, args: Sequence[str] = (),
+                 prefix: Sequence[str] = ()):
         self.package, self.executable = package, executable
         self.name = name or executable
         self.path = find_executable(package, executable)
-        cmd = [str(self.path), *args]
+        # `prefix`: a command that runs the node, e.g. `ip netns exec rig` (a test's second
+        # host); it must exec the node in its place, so that the signals reach the node
+        cmd = [*prefix, str(self.path), *args]
         if ros_args:
             cmd += ["--ros-args", *ros_args]
         self.command = cmd
@@ -124,16 +127,20 @@ class NodeProcess:
 
 
 class ProcessGroup:
-    """Several node processes, stopped together in reverse start order."""
+    """Several node processes, stopped together in reverse start order; `prefix` runs each
+    (NodeProcess)."""
 
-    def __init__(self, env: Optional[Mapping[str, str]] = None, echo: Optional[IO[str]] = sys.stdout):
+    def __init__(self, env: Optional[Mapping[str, str]] = None, echo: Optional[IO[str]] = sys.stdout,
+                 prefix: Sequence[str] = ()):
         self.env = env
         self.echo = echo
+        self.prefix = tuple(prefix)
         self.nodes: list[NodeProcess] = []
 
     def start(self, package: str, executable: str, ros_args: Sequence[str] = (),
               name: Optional[str] = None, args: Sequence[str] = ()) -> NodeProcess:
-        node = NodeProcess(package, executable, ros_args, name, self.env, self.echo, args)
+        node = NodeProcess(package, executable, ros_args, name, self.env, self.echo, args,
+                           self.prefix)
         self.nodes.append(node)
         return node
 

@@ -2,14 +2,15 @@
 
     ros2 run hyd_backstepping graph [--lockstep [--paced]] [--virtual-rig] [--composed]
                                     [--controller backstepping|pid|identification] [--record DIR]
-                                    [--desk] [--desk-port PORT]
+                                    [--desk] [--desk-port PORT] [--side all|rig|control]
 
 The equivalent of `ros2 launch hyd_backstepping hyd_rig.launch.py` where the `launch` tools are
 not installed (this project's venv set-up): the same nodes (graph_spec.graph_nodes), one process
 each, found where `ros2 run` finds them, their output prefixed with the node's name. Parameter
 defaults come from the config files (config/*.yaml; $HYD_RIG_CONFIG_DIR selects another
 directory). The graph only starts: the rig stays in mode 2 until an operator or an experiment
-(the main job, `ros2 service call ...`) selects a mode.
+(the main job, `ros2 service call ...`) selects a mode. `--side rig` / `--side control` start
+one machine's part of a graph across two (README, "Two machines").
 
 A node that ends by itself is reported with its exit code; the others keep running (the selector
 has already stopped the rig if that node mattered), unless --exit-on-failure. Ctrl-C or SIGTERM
@@ -58,12 +59,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if opts.desk or opts.desk_port is not None:
             desk = {} if opts.desk_port is None else {"desk.port": opts.desk_port}
         specs = graph_nodes(opts.lockstep, opts.composed, opts.virtual_rig, opts.controller,
-                            recorder_params=recorder, desk_params=desk, paced=opts.paced)
+                            recorder_params=recorder, desk_params=desk, paced=opts.paced,
+                            side=opts.side)
     except GraphError as exc:
         print(f"graph: {exc}", file=sys.stderr, flush=True)
         return 2
     print(f"graph: {', '.join(s.executable for s in specs)}; "
           f"{('paced lockstep' if opts.paced else 'lockstep') if opts.lockstep else 'real time'}; "
+          f"{'' if opts.side == 'all' else opts.side + ' side; '}"
+          f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; "
           f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}; Ctrl-C stops all", flush=True)
     code = 0
     group = ProcessGroup(env=env)

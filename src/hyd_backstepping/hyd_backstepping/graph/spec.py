@@ -18,6 +18,16 @@ CONTROLLERS = {"backstepping": "controller", "pid": "pid_controller",
 /hyd/control/pump_voltage)."""
 
 
+SIDES = ("all", "rig", "control")
+"""Which part of the graph one machine runs (issue 16): `all` on one machine; across two, `rig`
+on the rig PC and `control` on the control PC, joined by DDS over the lab network."""
+
+RIG_SIDE = frozenset({"simulator", "virtual_rig", "io_bridge", "selector"})
+"""Executables of the rig side: the plant (or its I/O) and the selector -- the all-stop and
+the watchdogs must never depend on the network. Everything else (controller, reference,
+recorder, desk, jobs) is the control side."""
+
+
 PACED_SPEED = 1.0
 """A paced lockstep rig's `lockstep_speed`: real time at most."""
 
@@ -44,7 +54,8 @@ class NodeSpec:
 def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: bool = False,
                 controller: str = "backstepping", controller_params: Optional[dict] = None,
                 recorder_params: Optional[dict] = None,
-                desk_params: Optional[dict] = None, paced: bool = False) -> list[NodeSpec]:
+                desk_params: Optional[dict] = None, paced: bool = False,
+                side: str = "all") -> list[NodeSpec]:
     """The nodes of one graph variant, in start order.
 
     Simulator (or `virtual_rig`: the plant behind a Modbus TCP server and the I/O bridge in front
@@ -56,7 +67,13 @@ def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: boo
     `desk_params`: the operator's control desk too (last: it only requests, through the
     selector and the other nodes' services). `paced` (lockstep only): the simulated rig moves
     no faster than real time (its `lockstep_speed` 1; hyd_plant_sim.lockstep_pacer) -- what an
-    operator at the desk wants of a rig simulated on a PC that cannot keep real time."""
+    operator at the desk wants of a rig simulated on a PC that cannot keep real time.
+    `side` (one of SIDES): the whole graph, or the rig PC's part (RIG_SIDE) or the control
+    PC's part (the rest) of a graph across two machines."""
+    if side not in SIDES:
+        raise GraphError(f"unknown side {side!r} (one of {', '.join(SIDES)})")
+    if composed and side != "all":
+        raise GraphError("the composed graph is one process: it cannot be split across machines")
     if controller not in CONTROLLERS:
         raise GraphError(f"unknown controller {controller!r} (one of {', '.join(CONTROLLERS)})")
     if paced and not lockstep:
@@ -86,7 +103,14 @@ def graph_nodes(lockstep: bool = False, composed: bool = False, virtual_rig: boo
     if controller != "identification":
         nodes.append(NodeSpec("hyd_backstepping", "reference", sim_time))
     nodes.append(controller_spec(lockstep, controller, controller_params, paced))
-    return nodes + desk
+    return on_side(nodes + desk, side)
+
+
+def on_side(specs: list[NodeSpec], side: str) -> list[NodeSpec]:
+    """The nodes of `specs` that `side` (one of SIDES) runs, in their start order."""
+    if side == "all":
+        return list(specs)
+    return [s for s in specs if (s.executable in RIG_SIDE) == (side == "rig")]
 
 
 def controller_spec(lockstep: bool, controller: str = "backstepping",

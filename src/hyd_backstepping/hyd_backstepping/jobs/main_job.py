@@ -1,6 +1,6 @@
 """The main job: the whole graph on the simulated rig, each node in its own process.
 
-    ros2 run hyd_backstepping main_job [--lockstep] [--plots DIR]
+    ros2 run hyd_backstepping main_job [--lockstep] [--plots DIR] [--side control]
 
 Starts the recorder (the run goes into a bag in log/bags/), the simulator, the selector, the
 reference node and the backstepping controller as separate processes,
@@ -11,6 +11,8 @@ default, as a rig runs (the loop's processes raise themselves to SCHED_FIFO on a
 own, config/realtime.yaml); `--lockstep` for the deterministic figures. `--retries N` (default 0)
 repeats a run cut by a watchdog or sample-timeout all-stop, or one with controller faults, up to
 N times, each listed in the summary. Stops every process it started, also on Ctrl-C or SIGTERM.
+`--side control`: the control PC's part only (controller, reference, recorder), against a rig
+side started on the rig PC (`ros2 run hyd_backstepping graph --side rig`, README "Two machines").
 """
 from __future__ import annotations
 
@@ -82,6 +84,17 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _options(argv: Optional[Sequence[str]]) -> argparse.Namespace:
+    """The parsed command line; a job runs on the control side, never on the rig side alone
+    (SystemExit 2 with the reason, as argparse does)."""
+    parser = _parser()
+    opts = parser.parse_args(argv)
+    if opts.side == "rig":
+        parser.error("--side rig: the job runs the experiments, on the control side; start the "
+                     "rig side with `ros2 run hyd_backstepping graph --side rig`")
+    return opts
+
+
 def _start_recorder(group: ProcessGroup, bags: str):
     """The recorder, first, so that it has matched the graph's publishers before the runs start."""
     recorder = group.start("hyd_msgs_util", "recorder",
@@ -108,7 +121,7 @@ def _print_summary(results: list, trips: list, resets: list, plots: Path) -> boo
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    opts = _parser().parse_args(argv)
+    opts = _options(argv)
     retries = opts.retries
     signal.signal(signal.SIGTERM, _interrupt)
 
@@ -122,6 +135,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f"main job: {plant} + selector + reference + backstepping controller "
           f"({'one process' if opts.composed else 'separate processes'}), "
           f"{'lockstep' if opts.lockstep else 'real time at 1 kHz'}, 50 bar load; "
+          f"{'control side only (the rig side on another machine); ' if opts.side == 'control' else ''}"
           f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}", flush=True)
     results = []
     trips: list[tuple[str, str]] = []
@@ -132,7 +146,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         with ProcessGroup(env=env, echo=None if opts.quiet else sys.stdout) as group:
             recorder = _start_recorder(group, opts.bags) if opts.bags else None
-            start_graph(group, opts.lockstep, opts.composed, opts.virtual_rig, paced=opts.paced)
+            start_graph(group, opts.lockstep, opts.composed, opts.virtual_rig, paced=opts.paced,
+                        side=opts.side)
             session = RigSession("main_job")
             session.wait_for_graph()
             if recorder is not None:
