@@ -13,7 +13,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         # The project's parameter files (config/ at the repository top) install with the shared
         # package, so every node finds its defaults in share/hyd_msgs_util/config/.
-        ("share/" + package_name + "/config", sorted(glob("../../config/*.yaml"))),
+        ("share/" + package_name + "/config", sorted(glob("../../config/*.yaml") + glob("../../config/*.xml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -112,15 +112,15 @@ def probe(sample_topic: str, command_topic: str, seconds: float, warm_up: float)
     # deep queues: the probe must not count its own queue's drops as the loop's
     node.create_subscription(JointState, sample_topic, on_sample,
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
-    node.create_subscription(JointState, command_topic, on_command,
-                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=True)
+    node.create_subscription(JointState, command_topic, on_command,   # the loop's commands: best effort
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
     ex = make_executor()
     ex.add_node(node)
     heard = [0, 0]   # samples, commands before recording: discovery takes a second or two
     node.create_subscription(JointState, sample_topic, lambda d: heard.__setitem__(0, 1),
                              QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
     node.create_subscription(JointState, command_topic, lambda d: heard.__setitem__(1, 1),
-                             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE), raw=True)
+                             QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
     give_up = time.monotonic() + 20.0
     while not all(heard) and time.monotonic() < give_up:
         ex.spin_once(timeout_sec=0.05)

@@ -97,7 +97,7 @@ def test_selector_stops_or_refuses_on_every_bad_input_and_never_passes_one_on(pr
         {"safety.sample_timeout_s": WATCHDOG_MAX_S}))
     assert sel.wait_for_output("selector up", 20.0), sel.output()
     state = probe.collect(contract.SAFETY_STATE, DiagnosticStatus)
-    pump = probe.collect(contract.PUMP_VOLTAGE, JointState)
+    pump = probe.collect(contract.PUMP_VOLTAGE, JointState, every_message(contract.PUMP_VOLTAGE))
     valves = probe.collect(contract.VALVES, UInt8MultiArray)
     pub = {t.name: probe.publisher(t, ty) for t, ty in (
         (contract.SAMPLE, JointState), (contract.CONTROL_COMMAND, JointState),
@@ -176,7 +176,8 @@ def test_controller_ignores_bad_samples_and_references_and_sends_only_finite_com
         processes, probe, node, ready):
     proc = processes.start("hyd_backstepping", node)
     assert proc.wait_for_output(ready, 20.0), proc.output()
-    cmds = probe.collect(contract.CONTROL_COMMAND, JointState)
+    cmds = probe.collect(contract.CONTROL_COMMAND, JointState,
+                         every_message(contract.CONTROL_COMMAND))
     diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
     pub_s = probe.publisher(contract.SAMPLE, JointState)
     pub_r = probe.publisher(contract.REFERENCE, JointTrajectory)
@@ -237,7 +238,8 @@ def test_reference_and_identification_ignore_bad_samples(processes, probe):
     assert ref.wait_for_output("reference up", 20.0), ref.output()
     assert ident.wait_for_output("up", 20.0), ident.output()
     refs = probe.collect(contract.REFERENCE, JointTrajectory)
-    cmds = probe.collect(contract.CONTROL_COMMAND, JointState)
+    cmds = probe.collect(contract.CONTROL_COMMAND, JointState,
+                         every_message(contract.CONTROL_COMMAND))
     pub_s = probe.publisher(contract.SAMPLE, JointState)              # the identification's
     pub_b = probe.publisher(contract.SAMPLE_BATCH, JointTrajectory)   # the reference node's
     pub_safety = probe.publisher(contract.SAFETY_STATE, DiagnosticStatus)

@@ -1,6 +1,7 @@
 """Fault suite, part 5 (issue 7): two graphs on one machine with different ROS_DOMAIN_IDs do not
 see each other; every hyd-rig process discovers on localhost unless told otherwise."""
 import os
+from pathlib import Path
 
 import rclpy
 from support.isolation import DOMAIN_ID, node_echo
@@ -64,3 +65,23 @@ def test_discovery_defaults_to_localhost_and_an_operator_setting_wins(monkeypatc
     assert os.environ[DISCOVERY_ENV] == "LOCALHOST"
     monkeypatch.setenv(DISCOVERY_ENV, "SUBNET")     # a rig PC on the lab network, set on purpose
     assert default_discovery_to_localhost() == "SUBNET"
+
+
+def test_every_process_takes_the_projects_dds_profile_unless_the_operator_names_another(
+        monkeypatch, tmp_path):
+    """config/fastdds_profiles.xml: reliable writers' heartbeat every 10 ms (a lost datagram
+    repaired within ~15 ms, not Fast DDS's 3 s -- test_multi_host.py's lossy link shows why)."""
+    import xml.etree.ElementTree as ET
+    from hyd_msgs_util.node_main import DDS_PROFILES_ENV, default_dds_profiles
+    monkeypatch.delenv(DDS_PROFILES_ENV, raising=False)
+    path = Path(default_dds_profiles())
+    assert os.environ[DDS_PROFILES_ENV] == str(path) and path.is_file()
+    assert path.read_text() == (Path(__file__).resolve().parents[2] / "config" / path.name).read_text()
+    ns = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    writer = ET.parse(path).getroot().find("d:profiles/d:data_writer", ns)
+    assert writer.get("is_default_profile") == "true"
+    period = writer.find("d:times/d:heartbeatPeriod", ns)
+    assert (int(period.find("d:sec", ns).text), int(period.find("d:nanosec", ns).text)) == (0, 10_000_000)
+    own = tmp_path / "mine.xml"
+    monkeypatch.setenv(DDS_PROFILES_ENV, str(own))   # an operator's own profile wins
+    assert default_dds_profiles() == str(own)

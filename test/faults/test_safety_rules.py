@@ -18,6 +18,7 @@ from hyd_msgs_util.config_files import config_path, read_parameter_file
 from hyd_msgs_util.launcher import param_args
 from hyd_msgs_util.sample import MeasuredSample
 from hyd_msgs_util.valve_modes import default_mode_table
+from support.rig_testing import every_message
 
 MODE2 = list(default_mode_table().mode(2).pattern)
 TOLERANT = {"safety.watchdog_s": 0.2, "safety.sample_timeout_s": 0.2}
@@ -32,7 +33,8 @@ class Rig:
         self.probe = probe
         self.controller_u = None
         self.state = probe.collect(contract.SAFETY_STATE, DiagnosticStatus)
-        self.pump = probe.collect(contract.PUMP_VOLTAGE, JointState)
+        self.pump = probe.collect(contract.PUMP_VOLTAGE, JointState,
+                                  every_message(contract.PUMP_VOLTAGE))
         self.valves = probe.collect(contract.VALVES, UInt8MultiArray)
         self.pub_sample = probe.publisher(contract.SAMPLE, JointState)
         self.pub_ctrl = probe.publisher(contract.CONTROL_COMMAND, JointState)

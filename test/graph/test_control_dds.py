@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from support.isolation import FULL_RUN, node_echo
 from support.sessions import prepared_session
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from support.rig_testing import every_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -52,10 +52,10 @@ def test_test_set_tracks_within_0_1_mm(graph, name):
 def test_gain_change_through_parameter_services_keeps_tracking(graph):
     group, session = graph
     u: dict[int, float] = {}
-    deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-    sub = session.node.create_subscription(
+    sub = session.node.create_subscription(   # the topic's QoS with a deep queue
         JointState, contract.PUMP_VOLTAGE.name,
-        lambda m: u.__setitem__(messages.ns_from_time(m.header.stamp), m.position[0]), deep)
+        lambda m: u.__setitem__(messages.ns_from_time(m.header.stamp), m.position[0]),
+        every_message(contract.PUMP_VOLTAGE))
     change = {"gains.k1": 25.0, "gains.k3": 60.0, "gains.kf3": 120.0}
     try:
         r = session.run_trajectory(TRAJ["sine-2mm-0.5Hz"], gain_change=(4.0, change))

@@ -10,6 +10,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.sample import MeasuredSample
+from support.rig_testing import every_message
 
 
 def fresh_sample(stamp_ns: int) -> JointState:
@@ -33,7 +34,8 @@ def controller_status(diag):
 
 
 def test_stale_missing_sample_and_reference_give_zero_volts_and_a_fault(controller_alone, probe):
-    cmds = probe.collect(contract.CONTROL_COMMAND, JointState)
+    cmds = probe.collect(contract.CONTROL_COMMAND, JointState,
+                         every_message(contract.CONTROL_COMMAND))
     diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
     pub_s = probe.publisher(contract.SAMPLE, JointState)
     pub_r = probe.publisher(contract.REFERENCE, JointTrajectory)

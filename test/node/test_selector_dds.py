@@ -15,6 +15,7 @@ from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.launcher import param_args
 from hyd_msgs_util.sample import MeasuredSample
 from hyd_msgs_util.valve_modes import default_mode_table
+from support.rig_testing import every_message
 
 TABLE = default_mode_table()
 
@@ -26,7 +27,8 @@ class Panel:
         self.probe = probe
         self.state = probe.collect(contract.SAFETY_STATE, DiagnosticStatus)
         self.valves = probe.collect(contract.VALVES, UInt8MultiArray)
-        self.pump = probe.collect(contract.PUMP_VOLTAGE, JointState)
+        self.pump = probe.collect(contract.PUMP_VOLTAGE, JointState,
+                                  every_message(contract.PUMP_VOLTAGE))
         self.pub_ctrl = probe.publisher(contract.CONTROL_COMMAND, JointState)
         self.pub_manual = probe.publisher(contract.MANUAL_COMMAND, JointState)
         self.pub_sample = probe.publisher(contract.SAMPLE, JointState)

@@ -74,9 +74,13 @@ def test_valve_messages_validate_patterns():
 def test_qos_follows_rep2003():
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
     assert contract.SAMPLE.qos.reliability == ReliabilityPolicy.BEST_EFFORT
-    assert contract.PUMP_VOLTAGE.qos.reliability == ReliabilityPolicy.RELIABLE
-    for t in (contract.VALVES, contract.LOAD_PRESSURE):
+    # the loop's commands: the newest supersedes a lost one (contract.LOOP_COMMAND_QOS); what
+    # must arrive -- the valves, the load, an all-stop -- is reliable and latched
+    for t in (contract.PUMP_VOLTAGE, contract.CONTROL_COMMAND):
+        assert t.qos.reliability == ReliabilityPolicy.BEST_EFFORT and t.qos.depth == 1, t.name
+    for t in (contract.VALVES, contract.LOAD_PRESSURE, contract.ALL_STOP_REQUEST):
         assert t.qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        assert t.qos.reliability == ReliabilityPolicy.RELIABLE
 
 
 def test_readme_topic_table_lists_every_contract_topic():

@@ -54,10 +54,9 @@ class SelectorNode(Node):
                             v["return.start_position"], v["return.tolerance"])
         self._create_interfaces(v)
         self._create_timers(v)
-        self._sent_pattern = None
-        self._sent_load = None
+        self._sent_pattern = self._sent_load = None
         self._stop_latency_ns = []   # request -> 0 V published, per all-stop [ns]
-        self._ages = AgeWindow(10_000)  # controller commands' ages on arrival, the newest 10 s
+        self._ages = AgeWindow(10_000)  # controller commands' ages on arrival (the newest 10 s)
         # "commands": pump commands sent; "controller_commands": the controller's received (a
         # session waits for these to know the selector hears a newly started controller)
         self._counts = {"commands": 0, "controller_commands": 0, "stops": 0, "resets": 0,
@@ -213,7 +212,8 @@ class SelectorNode(Node):
             self._stop(f"bad controller command: {exc}", StopCause.BAD_INPUT)
             return
         self._counts["controller_commands"] += 1
-        self._ages.add((self._now() - stamp) / NS_PER_S)
+        if not self.get_clock().ros_time_is_active:   # the loop latency (sim time: none)
+            self._ages.add((self._now() - stamp) / NS_PER_S)
         self._emit(self.sel.on_controller(stamp, u, self._now(), time.monotonic()))
 
     def _on_manual(self, msg: JointState) -> None:
@@ -233,10 +233,9 @@ class SelectorNode(Node):
         self._flush_events()
 
     def _on_stop_request(self, msg: String) -> None:
-        # The topic is transient local: a selector that starts while a request is kept on it
-        # latches with that request's cause. That is on purpose (a stop request is never
-        # dropped) and harmless -- a latched selector is in mode 2 at 0 V like an idle one, and
-        # a deliberate reset clears it.
+        # Transient local: a selector that starts while a request is kept on it latches with its
+        # cause -- on purpose (a stop request is never dropped) and harmless: a latched selector
+        # is in mode 2 at 0 V like an idle one, and a deliberate reset clears it.
         self._stop(f"requested on {contract.ALL_STOP_REQUEST.name}: {decode_stop_request(msg.data)}")
 
     def _watchdog(self) -> None:
@@ -290,10 +289,8 @@ class SelectorNode(Node):
             f"mode {sel.mode}{' (manual)' if sel.manual else ''}{' (returning)' if sel.returning else ''}")
         return diagnostics.status("selector: safety state", level, message, {
             "stopped": sel.stopped, "cause": sel.cause, "cause_code": sel.cause_code.value,
-            "mode": sel.mode,
-            "pattern": pattern_to_str(sel.pattern), "manual": sel.manual,
-            "manual_u_v": sel.u_manual, "returning": sel.returning,
-            "direction": sel.direction()})
+            "mode": sel.mode, "pattern": pattern_to_str(sel.pattern), "manual": sel.manual,
+            "manual_u_v": sel.u_manual, "returning": sel.returning, "direction": sel.direction()})
 
     def _publish_state(self) -> None:
         self.pub_state.publish(self._state_status())
@@ -307,12 +304,11 @@ class SelectorNode(Node):
         lat = sorted(self._stop_latency_ns)
         st.values += [KeyValue(key=k, value=str(v)) for k, v in self._counts.items()]
         st.values.append(KeyValue(key="fenced_controller_commands", value=str(self.sel.fenced)))
-        st.values += [KeyValue(key=k, value=v) for k, v in realtime.diagnostic_values().items()]
+        # the loop's latency: a command's arrival minus its sample's stamp (README, "Two machines")
+        st.values += [KeyValue(key=k, value=v)
+                      for k, v in {**realtime.diagnostic_values(), **self._ages.summary_ms()}.items()]
         if lat:
             st.values.append(KeyValue(key="all_stop_reaction_max_us", value=f"{lat[-1] / 1e3:.1f}"))
-        # the loop's latency (a controller command's arrival minus its sample's stamp, the
-        # newest 10 s): across a network it shows what the link adds (README, "Two machines")
-        st.values += [KeyValue(key=k, value=v) for k, v in self._ages.summary_ms().items()]
         self.pub_diag.publish(diagnostics.array(self.get_clock().now().to_msg(), st))
 
 

@@ -48,6 +48,19 @@ lost datagram would hold back all the fresh repeats after it until the writer re
 DDS: on its next heartbeat, 3 s by default, or one piggybacked on later data) -- and the
 dead-man would trip on commands that were sent in time."""
 
+LOOP_COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                              reliability=ReliabilityPolicy.BEST_EFFORT,
+                              durability=DurabilityPolicy.VOLATILE)
+"""The loop's commands -- the controller's answer to each sample, and the selector's pump command
+to the rig (which a controller remapped onto it may publish, README): the next period's
+command supersedes a lost one, and
+a reliable reader would hold every fresher answer back behind it until the repair (see
+REPEATED_COMMAND_QOS) -- across two machines with 1 % of the datagrams lost, reliable answers
+came up to 10 ms late (p99 9.9 ms, poly-10mm-2s 13.5 um, sine-2mm 26.8 um), best-effort ones
+p99 1.2-3.1 ms (11.5 / 14.1 um; test_multi_host.py). A silence is still seen: the selector's
+watchdog trips on an answer older than 50 ms, the actuator edge's command-age limit on a pump
+command older than its limit; the valves and the load (latched, reliable) close on an all-stop."""
+
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -83,10 +96,10 @@ SAMPLE = Topic("/hyd/sample", "sensor_msgs/msg/JointState", SENSOR_QOS,
                "name/position: x_c [m], p_A, p_B (optional), p_L [Pa abs], alpha [m], "
                "end_left, end_right [0/1], x_raw [m]; header.stamp = sampling instant",
                "simulator or I/O bridge", loop=True)
-PUMP_VOLTAGE = Topic("/hyd/actuator/pump_voltage", "sensor_msgs/msg/JointState", COMMAND_QOS,
+PUMP_VOLTAGE = Topic("/hyd/actuator/pump_voltage", "sensor_msgs/msg/JointState", LOOP_COMMAND_QOS,
                      "name/position: u_pump [V], +-10 V; header.stamp = stamp of the sample it answers",
                      "the mode selector (without one: the controller, remapped)", loop=True)
-CONTROL_COMMAND = Topic("/hyd/control/pump_voltage", "sensor_msgs/msg/JointState", COMMAND_QOS,
+CONTROL_COMMAND = Topic("/hyd/control/pump_voltage", "sensor_msgs/msg/JointState", LOOP_COMMAND_QOS,
                         "name/position: u_pump [V]; header.stamp = stamp of the sample it answers",
                         "automatic controller", loop=True)
 

@@ -34,7 +34,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.task import Future
 
-from .config_files import ConfigError
+from .config_files import ConfigError, config_path
 from .realtime import PENDING, freeze_heap, locked_now, raise_to_realtime, set_process_state
 from .loop_params import CPU_AFFINITY, LOCK_MEMORY, PACED_LOCKSTEP, PRIORITY
 from .rig_errors import StartupError
@@ -71,12 +71,30 @@ DISCOVERY_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 DISCOVERY_DEFAULT = "LOCALHOST"
 
 
+DDS_PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+DDS_PROFILES_FILE = "fastdds_profiles.xml"
+
+
 def default_discovery_to_localhost() -> str:
     """Discovery range for this process: $ROS_AUTOMATIC_DISCOVERY_RANGE if the operator set it
     (SUBNET for a rig PC on the lab network), else LOCALHOST -- a graph that drives 157 kN must not
     pick up commands from a colleague's machine by default (Jazzy's own default is SUBNET).
-    Read by the middleware at rclpy.init, so it must be called before that."""
+    Also the middleware's profile (default_dds_profiles). Read by the middleware at rclpy.init,
+    so it must be called before that."""
+    default_dds_profiles()
     return os.environ.setdefault(DISCOVERY_ENV, DISCOVERY_DEFAULT)
+
+
+def default_dds_profiles() -> str:
+    """Fast DDS's XML profile for this process: $FASTRTPS_DEFAULT_PROFILES_FILE if the operator
+    set it, else config/fastdds_profiles.xml (reliable writers repair a lost datagram within
+    ~15 ms instead of 3 s: why, in the file). '' if neither is there (Fast DDS's own defaults)."""
+    if DDS_PROFILES_ENV not in os.environ:
+        try:
+            os.environ[DDS_PROFILES_ENV] = str(config_path(DDS_PROFILES_FILE))
+        except ConfigError:
+            return ""
+    return os.environ[DDS_PROFILES_ENV]
 
 
 def init_with_signal_stop(args=None) -> None:

@@ -188,6 +188,10 @@ class RecorderNode(Node):
                 f"bag NOT closed cleanly ({exc!r}): {total} messages written before the fault; "
                 f"`hyd_bag summary {self.writer.path}` recovers what is readable")
             return
+        # what it missed, said once more at the end (a cut link, a stalled publisher): the
+        # operator reading the log need not have watched /diagnostics
+        self.get_logger().info(f"sample stamps: {self._gaps} gaps, {self._missing} samples missing "
+                               f"upstream, {self._restarts} clock restarts")
         self.get_logger().info(f"bag closed: {total} messages in {', '.join(map(str, self.writer.parts))}")
 
 

@@ -95,6 +95,16 @@ def _options(argv: Optional[Sequence[str]]) -> argparse.Namespace:
     return opts
 
 
+def _banner(opts: argparse.Namespace, env: dict) -> str:
+    """What the job runs, as its first line says."""
+    plant = "virtual rig over Modbus + I/O bridge" if opts.virtual_rig else "simulator"
+    return (f"main job: {plant} + selector + reference + backstepping controller "
+            f"({'one process' if opts.composed else 'separate processes'}), "
+            f"{'lockstep' if opts.lockstep else 'real time at 1 kHz'}, 50 bar load; "
+            f"{'control side only (the rig side on another machine); ' if opts.side == 'control' else ''}"
+            f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}")
+
+
 def _start_recorder(group: ProcessGroup, bags: str):
     """The recorder, first, so that it has matched the graph's publishers before the runs start."""
     recorder = group.start("hyd_msgs_util", "recorder",
@@ -131,12 +141,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     plots = Path(opts.plots)
     plots.mkdir(parents=True, exist_ok=True)
-    plant = "virtual rig over Modbus + I/O bridge" if opts.virtual_rig else "simulator"
-    print(f"main job: {plant} + selector + reference + backstepping controller "
-          f"({'one process' if opts.composed else 'separate processes'}), "
-          f"{'lockstep' if opts.lockstep else 'real time at 1 kHz'}, 50 bar load; "
-          f"{'control side only (the rig side on another machine); ' if opts.side == 'control' else ''}"
-          f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}", flush=True)
+    print(_banner(opts, env), flush=True)
     results = []
     trips: list[tuple[str, str]] = []
     code = 0
