@@ -11,9 +11,12 @@
   4000 samples of poly-10mm-2s) and the rig missed the reference by 8 mm. On one machine the
   loopback and shared memory lose nothing and the heartbeat never mattered.
 
-  A heartbeat every 10 ms bounds a repair at about 15 ms (heartbeat, the reader's ACKNACK, the
-  resend): well inside the reference's 0.2 s lead and the selector's 50 ms watchdog. Its cost: one
-  small message per reliable writer and matched reader every 10 ms, in Fast DDS's own threads.
+  A heartbeat every 50 ms bounds a repair at about 60 ms (heartbeat, the reader's ACKNACK, the
+  resend): well inside the reference's 0.2 s lead; the loop's own 1 kHz topics are best effort
+  and never wait for one. Its cost: one small message per reliable writer and matched reader per
+  period, in Fast DDS's own threads; at 10 ms that cost showed on the loop's core (more samples
+  left unanswered, across the link: 945 of 12153 against 140 without the profile, one run each),
+  at 50 ms the lossy link tracked within 10.8-20.2 um (test_multi_host.py, two runs).
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -21,7 +24,7 @@
       <times>
         <heartbeatPeriod>
           <sec>0</sec>
-          <nanosec>10000000</nanosec>
+          <nanosec>50000000</nanosec>
         </heartbeatPeriod>
       </times>
     </data_writer>

@@ -42,13 +42,20 @@ if [ "$want_js" != "$(cat "$DESK/node_modules/.hyd-rig-lock" 2>/dev/null || true
     fi
   fi
 fi
-if [ ! -x /usr/bin/chromium ] || [ ! -x /usr/bin/chromedriver ]; then
+# Debian packages the tests use: Chromium and its driver (the desk's browser tests), nftables
+# and iproute2 (the multi-host tests' lossy link and network namespaces)
+need_deb=()
+[ -x /usr/bin/chromium ] || need_deb+=(chromium)
+[ -x /usr/bin/chromedriver ] || need_deb+=(chromium-driver)
+command -v nft >/dev/null || need_deb+=(nftables)
+command -v ip >/dev/null || need_deb+=(iproute2)
+if [ ${#need_deb[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-    say "installing chromium and chromium-driver (the desk's browser tests)"
-    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; } >/dev/null 2>&1 \
-      || say "apt-get could not install chromium / chromium-driver: the desk's browser tests will fail"
+    say "installing ${need_deb[*]} (Debian packages the tests use)"
+    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_deb[@]}"; } >/dev/null 2>&1 \
+      || say "apt-get could not install ${need_deb[*]}: the tests that need them will fail or skip"
   else
-    say "chromium / chromium-driver missing and not installable here: the desk's browser tests will fail (apt-get install -y chromium chromium-driver)"
+    say "${need_deb[*]} missing and not installable here: the desk's browser tests will fail, the multi-host tests skip (apt-get install -y ${need_deb[*]})"
   fi
 fi
 

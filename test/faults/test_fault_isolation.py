@@ -69,8 +69,8 @@ def test_discovery_defaults_to_localhost_and_an_operator_setting_wins(monkeypatc
 
 def test_every_process_takes_the_projects_dds_profile_unless_the_operator_names_another(
         monkeypatch, tmp_path):
-    """config/fastdds_profiles.xml: reliable writers' heartbeat every 10 ms (a lost datagram
-    repaired within ~15 ms, not Fast DDS's 3 s -- test_multi_host.py's lossy link shows why)."""
+    """config/fastdds_profiles.xml: reliable writers' heartbeat every 50 ms (a lost datagram
+    repaired within ~60 ms, not Fast DDS's 3 s -- test_multi_host.py's lossy link shows why)."""
     import xml.etree.ElementTree as ET
     from hyd_msgs_util.node_main import DDS_PROFILES_ENV, default_dds_profiles
     monkeypatch.delenv(DDS_PROFILES_ENV, raising=False)
@@ -81,7 +81,7 @@ def test_every_process_takes_the_projects_dds_profile_unless_the_operator_names_
     writer = ET.parse(path).getroot().find("d:profiles/d:data_writer", ns)
     assert writer.get("is_default_profile") == "true"
     period = writer.find("d:times/d:heartbeatPeriod", ns)
-    assert (int(period.find("d:sec", ns).text), int(period.find("d:nanosec", ns).text)) == (0, 10_000_000)
+    assert (int(period.find("d:sec", ns).text), int(period.find("d:nanosec", ns).text)) == (0, 50_000_000)
     own = tmp_path / "mine.xml"
     monkeypatch.setenv(DDS_PROFILES_ENV, str(own))   # an operator's own profile wins
     assert default_dds_profiles() == str(own)

@@ -246,7 +246,8 @@ def test_the_cable_pulled_mid_move_stops_the_rig_and_a_reset_after_it_is_back_ru
     assert run["max_error_m"] < REQUIREMENT and run["faults"] == 0, run
     print(f"  poly-10mm-2s after the reset: max |e| {run['max_error_m'] * 1e6:.1f} um")
     # the recorder's report of what it missed is what its bag lacks
-    bag = next(p for p in tmp_path.iterdir() if p.is_dir())
+    # the bag by its first part's name (the recorder splits it into <name>, <name>_1, ...)
+    bag = min((p for p in tmp_path.iterdir() if p.is_dir()), key=lambda p: len(p.name))
     stamps = sample_arrays(read(bag)).stamp
     _, gaps, missing, _ = stamp_gaps(stamps)
     assert f"{gaps} gaps, {missing} samples missing" in missed, (missed, gaps, missing)

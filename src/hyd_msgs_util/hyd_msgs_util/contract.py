@@ -56,7 +56,7 @@ to the rig (which a controller remapped onto it may publish, README): the next p
 command supersedes a lost one, and
 a reliable reader would hold every fresher answer back behind it until the repair (see
 REPEATED_COMMAND_QOS) -- across two machines with 1 % of the datagrams lost, reliable answers
-came up to 10 ms late (p99 9.9 ms, poly-10mm-2s 13.5 um, sine-2mm 26.8 um), best-effort ones
+(writers' heartbeat 10 ms) came up to 10 ms late (p99 9.9 ms, poly-10mm-2s 13.5 um, sine-2mm 26.8 um), best-effort ones
 p99 1.2-3.1 ms (11.5 / 14.1 um; test_multi_host.py). A silence is still seen: the selector's
 watchdog trips on an answer older than 50 ms, the actuator edge's command-age limit on a pump
 command older than its limit; the valves and the load (latched, reliable) close on an all-stop."""

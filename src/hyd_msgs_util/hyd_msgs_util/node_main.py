@@ -88,7 +88,7 @@ def default_discovery_to_localhost() -> str:
 def default_dds_profiles() -> str:
     """Fast DDS's XML profile for this process: $FASTRTPS_DEFAULT_PROFILES_FILE if the operator
     set it, else config/fastdds_profiles.xml (reliable writers repair a lost datagram within
-    ~15 ms instead of 3 s: why, in the file). '' if neither is there (Fast DDS's own defaults)."""
+    ~60 ms instead of 3 s: why, in the file). '' if neither is there (Fast DDS's own defaults)."""
     if DDS_PROFILES_ENV not in os.environ:
         try:
             os.environ[DDS_PROFILES_ENV] = str(config_path(DDS_PROFILES_FILE))
