@@ -55,28 +55,35 @@ class Parameters:
         self.client = probe.parameter_client(node_name)
         probe.spin_until(self.client.services_are_ready, 20.0, f"parameter services of {node_name}")
 
-    def _wait(self, future, what):
-        return self.probe.wait_future(future, 20.0, what)
+    def _wait(self, send, what):
+        """`send()` sent again while no reply comes (Probe._resending, printed and counted): the
+        first request of a new client can be answered before the node has matched its reply
+        reader, and that reply is lost (seen in CI: 'timed out after 20 s waiting for
+        list_parameters', the first call on the io_bridge). Every call here is idempotent."""
+        return self.probe._resending(send, 20.0, what)
 
     def names(self) -> list[str]:
-        return sorted(self._wait(self.client.list_parameters(), "list_parameters").result.names)
+        return sorted(self._wait(self.client.list_parameters, "list_parameters").result.names)
 
     def values(self, names) -> dict:
-        return dict(zip(names, self._wait(self.client.get_parameters(names), "get_parameters").values))
+        return dict(zip(names, self._wait(lambda: self.client.get_parameters(names),
+                                          "get_parameters").values))
 
     def descriptors(self, names) -> list:
-        return self._wait(self.client.describe_parameters(names), "describe_parameters").descriptors
+        return self._wait(lambda: self.client.describe_parameters(names),
+                          "describe_parameters").descriptors
 
     def fixed(self, names) -> set[str]:
         """Names the node refuses to set at run time."""
         return {d.name for d in self.descriptors(names) if d.read_only} | {CLOCK_PARAMETER}
 
     def set(self, params: list[ParameterMsg]) -> list:
-        return self._wait(self.client.set_parameters(params), "set_parameters").results
+        return self._wait(lambda: self.client.set_parameters(params), "set_parameters").results
 
     def load(self, path: str) -> list:
         """`ros2 param load` (ros2param/api load_parameter_file): the client's own file loader."""
-        return self._wait(self.client.load_parameter_file(path, True), "load_parameter_file").results
+        return self._wait(lambda: self.client.load_parameter_file(path, True),
+                          "load_parameter_file").results
 
 
 def _refusals(params: list[ParameterMsg], results, writable: set[str]) -> list[str]:
