@@ -202,11 +202,8 @@ def test_real_time_across_the_link_and_its_latency_against_a_ping_pong(segment):
     for name in TEST_SET:
         r = runs[name]
         lat = r["latency"]
-        print(f"  {name:<16} max |e| {r['max_error_m'] * 1e6:6.1f} um  RMS "
-              f"{r['rms_error_m'] * 1e6:5.1f} um  max |u| {r['max_u_v']:.2f} V  loop latency "
-              f"p50 {lat['command_age_p50_ms']:.3f} p99 {lat['command_age_p99_ms']:.3f} max "
-              f"{lat['command_age_max_ms']:.3f} ms (p50 {lat['command_age_p50_ms'] / ping['p50_ms']:.1f}"
-              f" x the ping-pong's) {_verdict(r)}")
+        print(f"{_run_line(r)} (p50 {lat['command_age_p50_ms'] / ping['p50_ms']:.1f} x the "
+              f"ping-pong's)")
         assert r["faults"] == 0 and r["missing"] == 0, r
         assert 0.0 < lat["command_age_p50_ms"] <= lat["command_age_p99_ms"] <= lat["command_age_max_ms"]
 
@@ -275,18 +272,22 @@ def test_datagrams_lost_on_the_link(segment):
             segment.drop("control", 0)
     print("\n1 % of the datagrams lost both ways:")
     for name in TEST_SET:
-        r = runs[name]
-        lat = r["latency"]
-        print(f"  {name:<16} max |e| {r['max_error_m'] * 1e6:6.1f} um  RMS "
-              f"{r['rms_error_m'] * 1e6:5.1f} um  faults {r['faults']}  loop latency "
-              f"p50 {lat['command_age_p50_ms']:.3f} p99 {lat['command_age_p99_ms']:.3f} max "
-              f"{lat['command_age_max_ms']:.3f} ms {_verdict(r)}")
+        print(_run_line(runs[name]))
     for r in runs.values():
         assert r["faults"] == 0 and r["missing"] == 0, r
 
 
 def _verdict(run: dict) -> str:
     return "ok" if run["max_error_m"] < REQUIREMENT else "OVER 0.1 mm"
+
+
+def _run_line(r: dict) -> str:
+    """A real-time run's figures: errors, faults, the selector's loop latency, the verdict."""
+    lat = r["latency"]
+    return (f"  {r['name']:<16} max |e| {r['max_error_m'] * 1e6:6.1f} um  RMS "
+            f"{r['rms_error_m'] * 1e6:5.1f} um  max |u| {r['max_u_v']:.2f} V  faults {r['faults']}"
+            f"  loop latency p50 {lat['command_age_p50_ms']:.3f} p99 "
+            f"{lat['command_age_p99_ms']:.3f} max {lat['command_age_max_ms']:.3f} ms {_verdict(r)}")
 
 
 def _wait_for_event(proc: subprocess.Popen, event: str, timeout: float) -> dict:

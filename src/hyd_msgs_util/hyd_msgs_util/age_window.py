@@ -9,6 +9,8 @@ median, 99th percentile and maximum for /diagnostics.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -25,7 +27,7 @@ class AgeWindow:
 
     def add(self, age_s: float) -> None:
         """One command's age [s]; a non-finite one is not a latency and is left out."""
-        if not np.isfinite(age_s):
+        if not math.isfinite(age_s):   # math, not numpy: called for every command (1 kHz)
             return
         self._ages[self._next] = age_s
         self._next = (self._next + 1) % self._ages.size
