@@ -41,8 +41,8 @@ def sim_graph(ros):
 
 
 def test_simulator_refuses_reset_and_moving_parameters_while_the_selector_runs(sim_graph, probe):
-    _, sim, _ = sim_graph
-    op = Operator(probe)
+    _, sim, sel = sim_graph
+    op = Operator(probe, (sim, sel))
     op.manual_on_and_unlatched()   # mode 2, not latched
     op.mode(1)
     probe.spin_until(lambda: hears(sim, REFUSED), 5.0, "the simulator hearing mode 1")
@@ -83,7 +83,7 @@ def test_simulator_refuses_reset_and_moving_parameters_while_the_selector_runs(s
 
 def test_simulator_selector_killed_mid_move_0_v_and_mode_2_within_its_timeout(sim_graph, probe):
     _, sim, sel = sim_graph
-    op = Operator(probe)
+    op = Operator(probe, (sim, sel))
     # the stamp of the sample after which the plant stepped at 0 V and in mode 2
     f = kill_selector_mid_move(op, sel, "plant_sim", sim, TIMEOUT_S, "actuator_timeout_stamp_ns")
     rep = f["report"]

@@ -42,8 +42,8 @@ def modbus_graph(ros):
 
 
 def test_bridge_refuses_zeroing_and_the_offset_while_the_selector_runs(modbus_graph, probe):
-    _, rig, br, _ = modbus_graph
-    op = Operator(probe)
+    _, rig, br, sel = modbus_graph
+    op = Operator(probe, (rig, br, sel))
     op.manual_on_and_unlatched()
     op.mode(1)
     # (what the selector said then goes into a timeout: a trip meanwhile -- its mode 2 --
@@ -80,7 +80,7 @@ def test_bridge_refuses_zeroing_and_the_offset_while_the_selector_runs(modbus_gr
 
 def test_bridge_selector_killed_mid_move_0_v_and_mode_2_within_its_timeout(modbus_graph, probe):
     _, rig, br, sel = modbus_graph
-    op = Operator(probe)
+    op = Operator(probe, (rig, br, sel))
     # the instant (this PC's clock) the bridge built the first 0 V, mode 2 output image
     f = kill_selector_mid_move(op, sel, "io_bridge", br, BRIDGE_TIMEOUT_S, "actuator_timeout_at_ns")
     rep = f["report"]

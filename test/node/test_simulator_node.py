@@ -1,7 +1,10 @@
 """The simulator node over real DDS: commands in, samples out, parameters, reset, diagnostics."""
 import math
 import os
+import re
 import shutil
+import signal
+import time
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -200,6 +203,27 @@ def test_real_time_mode_publishes_on_its_own(probe, processes):
     s = [messages.sample_from_msg(m) for m in rig.samples[-200:]]
     assert all((b.stamp_ns - a.stamp_ns) % PERIOD_NS == 0 for a, b in zip(s, s[1:]))
     assert s[-1].x - s[0].x > 0.5e-3  # moving at full flow
+
+
+def test_a_held_up_simulator_says_so_and_catches_up(probe, processes):
+    """The process stopped 0.3 s (SIGSTOP, as a stalled PC would hold it): its log says how long
+    it went without a step, and the stamps go on without a gap (the periods caught up)."""
+    sim = start_sim(processes, lockstep=False)
+    rig = Rig(probe)
+    probe.spin_until(lambda: len(rig.samples) > 100, 10.0, "100 samples")
+    os.kill(sim.proc.pid, signal.SIGSTOP)
+    time.sleep(0.3)
+    os.kill(sim.proc.pid, signal.SIGCONT)
+    assert sim.wait_for_output("held up:", 5.0), sim.output()[-1500:]
+    held_ms = float(re.search(r"held up: \d+ periods due at one tick \((\d+) ms", sim.output()).group(1))
+    assert 250 <= held_ms <= 1000, sim.output()[-1500:]
+    # (the true state's batches are reliable; the 1 kHz samples' queue drops in a burst)
+    def stamps():
+        return [t for m in rig.truth for t, _ in messages.ground_truth_from_bytes(serialize_message(m))]
+    probe.spin_until(lambda: len(stamps()) > 700, 5.0, "the true state past the stall")
+    s = stamps()
+    assert all(b - a == PERIOD_NS for a, b in zip(s, s[1:])), \
+        "caught up: no stamp missing"
 
 
 def test_broken_parameter_exits_with_message(processes):

@@ -22,8 +22,9 @@ class Operator:
     """The test's side: the selector's panel services, the manual command at 20 Hz, and what the
     rig's edge reports (safety state, /diagnostics, the true state from its 50 Hz batches)."""
 
-    def __init__(self, probe):
+    def __init__(self, probe, procs=()):
         self.probe = probe
+        self.procs = procs   # the graph's processes, whose trouble a failed step shows
         self.state = probe.collect(contract.SAFETY_STATE, DiagnosticStatus)
         self.diag = probe.collect(contract.DIAGNOSTICS, DiagnosticArray)
         self.truth: dict[int, tuple] = {}   # stamp [ns] -> (x, v) [m, m/s]
@@ -45,9 +46,15 @@ class Operator:
     def trigger(self, service: str) -> Trigger.Response:
         return self.probe.call(Trigger, service, Trigger.Request())
 
+    def trouble(self) -> str:
+        """The graph's warnings and errors (the newest 12), for a failed step's message."""
+        lines = [ln for p in self.procs for ln in p.output().splitlines()
+                 if "[WARN]" in ln or "[ERROR]" in ln]
+        return "\n".join(lines[-12:])
+
     def mode(self, n: int) -> None:
         reply = self.trigger(contract.SELECTOR_MODE_SERVICE.format(n=n))
-        assert reply.success, reply.message
+        assert reply.success, f"{reply.message}\n{self.trouble()}"
         self.probe.spin_until(lambda: self.values().get("mode") == str(n)
                               and self.values().get("stopped") == "False", 5.0, f"mode {n}")
 

@@ -42,6 +42,9 @@ from .simulator_params import (CONFIG_FILES, NODE_NAME, initial_conditions, make
                                moving_params_refusal, param_defs, period_ns, sensor_config,
                                values_problem)
 
+STALL_WARN_PERIODS = 50
+"""A tick that has this many periods to step at once (50 ms at 1 kHz) is logged: the process was
+held up that long, and whatever waits on its samples (a Modbus client, a watchdog) waited too."""
 MOVES = "reset, initial.x, encoder offset"
 """What rule 7 guards here, for the log line."""
 
@@ -127,7 +130,13 @@ class SimulatedRig:
             if self.edge.check(time.monotonic()):
                 self.node.get_logger().error(f"actuator timeout: {self.edge.age.cause}")
                 self.publish_diagnostics(event=True)
-            self.stepper.tick(self.node.get_clock().now().nanoseconds, self.publish)
+            slipped = self.stepper.slipped
+            n = self.stepper.tick(self.node.get_clock().now().nanoseconds, self.publish)
+        n += self.stepper.slipped - slipped
+        if n >= STALL_WARN_PERIODS:
+            self.node.get_logger().warning(
+                f"held up: {n} periods due at one tick ({n * self.sim.period_ns / 1e6:.0f} ms "
+                f"without a step)", throttle_duration_sec=1.0)
 
     def publish(self, sample: MeasuredSample) -> None:
         """Send a sample out: the node's way (`emit`), then its true state."""
