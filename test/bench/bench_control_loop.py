@@ -23,6 +23,7 @@ loop only, the graph's measured on the tracking run's (with the recorder): the s
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import json
 import os
 import subprocess
@@ -95,6 +96,10 @@ def probe(sample_topic: str, command_topic: str, seconds: float, warm_up: float)
 
     from hyd_msgs_util import cdr
     from hyd_msgs_util.node_main import make_executor
+    # A hang says where it is: every thread's stack on stderr and exit, before the parent's
+    # timeout (seconds + 60: discovery <= 20 s, the runs, the teardown) loses the output -- once
+    # this probe hung past it in CI, with nothing said.
+    faulthandler.dump_traceback_later(20.0 + warm_up + seconds + 15.0, exit=True)
     print(raise_beside_the_loop(), file=sys.stderr, flush=True)
     rclpy.init()
     node = rclpy.create_node("bench_probe")
@@ -147,7 +152,7 @@ def run_probe(sample_topic: str, command_topic: str, seconds: float, env) -> dic
                           str(seconds), str(warm_up)], env=env, capture_output=True, text=True,
                          timeout=seconds + 60)
     if out.returncode != 0:
-        raise SystemExit(f"probe failed: {out.stderr[-2000:]}")
+        raise SystemExit(f"probe failed (exit {out.returncode}): {out.stderr[-6000:]}")
     got = json.loads(out.stdout)
     if not got["samples"] or not got["commands"]:
         raise NothingHeard(f"the probe heard {len(got['samples'])} samples on {sample_topic} and "

@@ -116,10 +116,18 @@ def test_p_a_at_full_scale_latches_the_selector_naming_the_sensor_and_reads_nan(
     n = len(samples)
     server.set_register("p_a", 32767)
     probe.spin_until(lambda: diagnostics.values_of(state[-1])["stopped"] == "True", 5.0, "an all-stop")
+    # The bridge requests the stop before it publishes the NaN, but the two topics reach the
+    # selector in either order (seen in a full run: the NaN first): whichever latched, the
+    # state names the sensor's reason -- as the cause, or among the causes that came after
+    def named() -> bool:
+        v = diagnostics.values_of(state[-1])
+        return REASON in v["cause"] or REASON in v["also"]
+    probe.spin_until(named, 5.0, lambda: f"{REASON!r} in the selector's state {diagnostics.values_of(state[-1])}")
     latched = diagnostics.values_of(state[-1])
-    assert REASON in latched["cause"], latched
-    if "cause_code" in latched:     # the selector's codes, where it publishes them
+    if REASON in latched["cause"]:
         assert latched["cause_code"] == "REQUEST", latched
+    else:
+        assert latched["cause"] == "bad sample: channel 'p_A' is not finite (nan)", latched
     # (the probe hears the request on its own subscription, maybe after the selector did)
     probe.spin_until(lambda: len(requests) > n_requests, 5.0, "the bridge's all-stop request")
     assert requests[n_requests].data == f"I/O bridge: {REASON}"

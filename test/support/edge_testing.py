@@ -56,7 +56,8 @@ class Operator:
         reply = self.trigger(contract.SELECTOR_MODE_SERVICE.format(n=n))
         assert reply.success, f"{reply.message}\n{self.trouble()}"
         self.probe.spin_until(lambda: self.values().get("mode") == str(n)
-                              and self.values().get("stopped") == "False", 5.0, f"mode {n}")
+                              and self.values().get("stopped") == "False", 5.0,
+                              lambda: f"mode {n} (the selector's state: {self.values()})\n{self.trouble()}")
 
     def manual_on_and_unlatched(self) -> None:
         """Manual override (no controller in these graphs); the selector idle as it starts, or

@@ -79,6 +79,14 @@ def test_all_stop_is_immediate_latched_and_answers_samples_with_zero():
     assert sel.stopped and sel.cause == "test request"
     sel.all_stop("second request")
     assert sel.cause == "test request"                      # the first cause stays
+    assert sel.also == ("second request",)                  # the others beside it
+    sel.all_stop("second request")
+    sel.all_stop("test request")
+    assert sel.also == ("second request",)                  # each once, the first not again
+    for k in range(5):
+        sel.all_stop(f"request {k}")
+    assert sel.also == ("request 2", "request 3", "request 4")   # the newest ALSO_KEPT
+    assert [e.kind for e in sel.take_events()].count("also") == 6
     assert sel.on_controller(1 * MS, 5.0, MS, 0.001) is None
     assert sel.on_sample(sample(2), 2 * MS, 0.002).u == 0.0
     reason, _ = sel.request_mode(1, *at_last_sample(sel))
@@ -98,7 +106,9 @@ def test_reset_rules():
     sel.on_sample(sample(2), 2 * MS, 0.002)
     assert "stale" in sel.reset(500 * MS)                   # samples stopped coming
     sel.on_sample(sample(501), 501 * MS, 0.501)
+    sel.all_stop("a second source")
     assert sel.reset(501 * MS) == ""
+    assert sel.also == ()                                   # a reset clears them with the cause
     assert not sel.stopped and sel.mode == 2                # valves stay in mode 2 after a reset
     texts = [e.text for e in sel.take_events()]
     assert any("reset" in t and "operator" in t for t in texts)  # the reset names what it cleared

@@ -61,6 +61,10 @@ FORWARDING_MODES = tuple(_DIRECTION_PER_VOLT)
 command, and only in these does the controller watchdog run."""
 
 
+ALSO_KEPT = 3
+"""Causes kept beside the first while an all-stop is latched (Selector.also)."""
+
+
 # Refusals an operator-side session acts on (experiment.RigSession): one text each, imported there.
 NOT_LATCHED = "no all-stop is latched"
 LATCHED = "all-stop latched"
@@ -146,6 +150,8 @@ class Selector:
     stopped: bool = False
     cause: str = ""
     cause_code: StopCause = StopCause.NONE
+    also: tuple[str, ...] = ()
+    """Further causes of all-stop that came while latched (the newest ALSO_KEPT), cleared by reset."""
     returning: bool = False
     fence: Optional[int] = None
     """Stamp [ns] of the newest sample when the present mode was entered: only a controller
@@ -213,10 +219,16 @@ class Selector:
 
     # ------------------------------------------------------------------ all-stop and reset
     def all_stop(self, cause: str, code: StopCause = StopCause.REQUEST) -> Actuation:
-        """0 V and mode 2 now, latched. A second request keeps the first cause."""
+        """0 V and mode 2 now, latched. A second request keeps the first cause; a different
+        cause while latched goes into `also` (the newest ALSO_KEPT): two sources that see one
+        fault -- the I/O bridge's over-range request and the NaN in its sample -- reach the
+        selector in either order, and the operator sees both."""
         if not self.stopped:
             self.stopped, self.cause, self.cause_code, self.returning = True, cause, code, False
             self._event("stop", f"ALL STOP [{code.value}]: {cause}")
+        elif cause != self.cause and cause not in self.also:
+            self.also = (self.also + (cause,))[-ALSO_KEPT:]
+            self._event("also", f"while latched [{self.cause_code.value}], also: {cause}")
         stamp = self.last.sample.stamp_ns if self.last.sample else 0
         return self._act(0.0, stamp)
 
@@ -255,6 +267,7 @@ class Selector:
             return problem
         self._event("reset", f"all-stop reset ({reason}); it was [{self.cause_code.value}]: {self.cause}")
         self.stopped, self.cause, self.cause_code, self.mode = False, "", StopCause.NONE, ALL_STOP_MODE
+        self.also = ()
         self._set_fence()  # the controller's command from before the stop never reaches the pump
         return ""
 

@@ -289,8 +289,8 @@ class SelectorNode(Node):
             f"mode {sel.mode}{' (manual)' if sel.manual else ''}{' (returning)' if sel.returning else ''}")
         return diagnostics.status("selector: safety state", level, message, {
             "stopped": sel.stopped, "cause": sel.cause, "cause_code": sel.cause_code.value,
-            "mode": sel.mode, "pattern": pattern_to_str(sel.pattern), "manual": sel.manual,
-            "manual_u_v": sel.u_manual, "returning": sel.returning, "direction": sel.direction()})
+            "also": " | ".join(sel.also), "mode": sel.mode, "pattern": pattern_to_str(sel.pattern),
+            "manual": sel.manual, "manual_u_v": sel.u_manual, "returning": sel.returning, "direction": sel.direction()})
 
     def _publish_state(self) -> None:
         self.pub_state.publish(self._state_status())
