@@ -164,8 +164,14 @@ def receive(seconds: float, warm_up: float = 2.0) -> tuple[np.ndarray, float]:
     node.create_subscription(JointState, contract.SAMPLE.name, on_sample, qos)
     ex = SingleThreadedExecutor()
     ex.add_node(node)
-    end = time.monotonic() + warm_up  # discovery and the first samples
-    while time.monotonic() < end:
+    # discovery and the first samples: `warm_up` from the first one heard (a fixed wait from
+    # here heard nothing once in a full run: the publisher's process was still starting)
+    give_up, first = time.monotonic() + 20.0, None
+    while first is None or time.monotonic() < first + warm_up:
+        if first is None and recv:
+            first = time.monotonic()
+        if first is None and time.monotonic() > give_up:
+            raise SystemExit(f"no sample on {contract.SAMPLE.name} within 20 s: the publisher did not come up")
         ex.spin_once(timeout_sec=0.01)
     recv.clear()
     t_start = time.monotonic()
