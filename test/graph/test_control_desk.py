@@ -196,20 +196,33 @@ def test_manual_jog_moves_the_piston_and_a_give_back_that_is_not_bumpless_is_ref
     print(f"\n  jog +{JOG_V:g} V for 1 s: {x0 * 1e3:.2f} -> {x1 * 1e3:.2f} mm; "
           f"-{JOG_V:g} V: {x2 * 1e3:.2f} -> {x3 * 1e3:.2f} mm")
     assert x1 - x0 > 1e-3 and x2 - x3 > 1e-3
-    # held at +3 V (the page's own repeats, no pointer on the button), give back: refused
-    page.js("startJog(1, document.getElementById('jog-plus'))")
-    watcher.wait(lambda: watcher.manual and watcher.manual[-1][2] == JOG_V, 2.0, "the held jog")
-    # the button's own click, the pointer left where it is: moved onto it, the pointer left the
-    # jog button, and the page let go of the jog (pointerleave) -- a give-back at 0 V then, refused
-    # or not by what the controller happened to command (+0.57 V and +2.03 V seen)
-    page.js("document.getElementById('give-back').click()")
-    page.wait_for(lambda: "not bumpless" in page.text("manual-reply"), 5, "the refusal")
+    # held away from where the controller held the piston (x0, its reference), for 0.5 s, then
+    # given back: refused. Under manual the controller's command follows the pump (its law
+    # answers the swash plate the manual command moves) and opposes the error only by its
+    # correction: held either way each time (+3 V), the give-back was accepted once in CI (the
+    # controller within 0.5 V of it), and here it was 1.12 V apart after a short hold towards x0.
+    sign = 1 if x3 >= x0 else -1
+    button = "jog-plus" if sign > 0 else "jog-minus"
+    page.js(f"startJog({sign}, document.getElementById('{button}'))")
+    watcher.wait(lambda: watcher.manual and watcher.manual[-1][2] == sign * JOG_V, 2.0,
+                 "the held jog")
+    time.sleep(0.5)
+    u_ctrl = watcher.newest_ctrl_u()
+    # the button's own click, the pointer left where it is (moved onto the give-back button, the
+    # pointer would leave the jog button, and the page would let go of the jog: pointerleave)
+    page.js("document.getElementById('manual-reply').textContent = ''; "
+            "document.getElementById('give-back').click()")
+    reply = page.wait_for(lambda: page.text("manual-reply").startswith("manual:")
+                          and page.text("manual-reply"), 5, "the give-back's reply")
+    assert "not bumpless" in reply, (reply, f"controller {u_ctrl:+.2f} V before the click, "
+                                     f"{watcher.newest_ctrl_u():+.2f} V now", watcher.state())
     assert "refused" in page.el("manual-reply").get_attribute("class")
-    assert f"manual {JOG_V:+.2f} V" in page.text("manual-reply"), page.text("manual-reply")
+    assert f"manual {sign * JOG_V:+.2f} V" in reply, reply
     page.js("stopJog()")
     watcher.wait(lambda: watcher.manual[-1][2] == 0.0, 1.0, "0 V after the release")
     assert watcher.state().get("manual") == "True"
-    print(f"  give back at +{JOG_V:g} V: {page.text('manual-reply')}")
+    print(f"  give back held at {sign * JOG_V:+g} V from {(x3 - x0) * 1e3:+.2f} mm off x0 "
+          f"(controller {u_ctrl:+.2f} V before the click): {reply}")
 
 
 @pytest.mark.parametrize("how,sig", [("killed", signal.SIGKILL), ("frozen", signal.SIGSTOP)])

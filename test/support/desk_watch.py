@@ -110,12 +110,16 @@ class Watcher:
         self.safety: list[tuple[float, dict]] = []      # (time.time(), values)
         self.manual: list[tuple[float, float, float]] = []  # (monotonic, stamp [s], u [V])
         self.x: list[tuple[int, float]] = []            # (stamp ns, x [m]) from the batches
+        self.ctrl: list[tuple[int, float]] = []         # (stamp ns, u [V]): the controller's
         self.node.create_subscription(DiagnosticStatus, contract.SAFETY_STATE.name,
                                       self._on_safety, every_message(contract.SAFETY_STATE))
         self.node.create_subscription(JointState, contract.MANUAL_COMMAND.name, self._on_manual,
                                       every_message(contract.MANUAL_COMMAND))
         self.node.create_subscription(JointTrajectory, contract.SAMPLE_BATCH.name,
                                       self._on_batch, contract.SAMPLE_BATCH.qos, raw=True)
+        self.node.create_subscription(JointTrajectory, contract.CONTROL_COMMAND_BATCH.name,
+                                      self._on_command_batch, contract.CONTROL_COMMAND_BATCH.qos,
+                                      raw=True)
         # the EventsExecutor, spun as the nodes spin theirs (node_main): the single-threaded one
         # polled here took 12 % of a core beside the graph, the desk and a browser
         self.executor = EventsExecutor()
@@ -142,6 +146,17 @@ class Watcher:
         rows = [(s.stamp_ns, s.x) for s in messages.samples_from_batch(data)]
         with self.lock:
             self.x = (self.x + rows)[-5000:]
+
+    def _on_command_batch(self, data):
+        _, rows = messages.series_from_bytes(data, [contract.PUMP_CHANNEL])
+        with self.lock:
+            self.ctrl = (self.ctrl + [(stamp, values[0]) for stamp, values in rows])[-5000:]
+
+    def newest_ctrl_u(self, timeout: float = 2.0) -> float:
+        """The controller's newest command [V] (its batches come every 20 ms)."""
+        self.wait(lambda: self.ctrl, timeout, "controller command batch")
+        with self.lock:
+            return self.ctrl[-1][1]
 
     def state(self) -> dict:
         with self.lock:
