@@ -9,7 +9,7 @@ Figures (printed; `-s` shows them): the lockstep figures against the same runs o
 the real-time errors, the loop's latency as the selector measures it (a command's arrival minus
 its sample's stamp) against a UDP ping-pong across the same link, and the cable pulled mid-move:
 the selector's watchdog, 0 V on the outputs, what the control side and its recorder report.
-Asserted: the lockstep figures equal one machine's (to 0.1 um), no trip and no controller fault
+Asserted: the lockstep figures equal one machine's (to the bit), no trip and no controller fault
 in real time (with 1 % loss too), the watchdog's stop and 0 V within 0.2 s of the cut, the
 recorder's report equal to its bag's gaps, a reset and a run after the cable is back, and the
 discovery's reach. The real-time errors are printed, not asserted: on this 2-core VM they are the
@@ -41,13 +41,6 @@ pytestmark = pytest.mark.skipif(bool(WHY_NOT), reason=WHY_NOT or "")
 CLIENT = Path(__file__).resolve().parents[1] / "support" / "multi_host_client.py"
 SHORT_SET = ["poly-10mm-2s", "sine-2mm-0.5Hz"]
 TEST_SET = load_yaml(config_path("trajectories.yaml"))["test_set"] if FULL_RUN else SHORT_SET
-NOISE_OFF = ["sensors.pressure_noise_std=0", "sensors.alpha_noise_std=0"]
-"""Lockstep is compared with the sensor noise off: the noise stream's phase at a run's start
-depends on how many periods pass between the simulator's reset and the start, which the
-operator's requests set in wall time (README, "Lockstep"), on one machine as across two."""
-LOCKSTEP_SPREAD_M = 0.1e-6
-"""How far lockstep figures of the same run may differ [m]: the printed resolution (0.1 um),
-2.5x the spread of repeated runs with the noise off (measured: 0.04 um over ten graphs)."""
 STOP_S = 20.0
 """A launcher's stop budget: it stops its nodes one after the other (5 s each at most)."""
 
@@ -131,27 +124,25 @@ def runs_of(events: list[dict]) -> dict[str, dict]:
 
 def test_lockstep_across_the_link_gives_the_figures_of_one_machine(segment):
     with one_host(segment, "control", "--lockstep"):
-        local = runs_of(client(segment, "control", "run", *TEST_SET, "--sim", *NOISE_OFF,
+        local = runs_of(client(segment, "control", "run", *TEST_SET,
                                env=host_env(discovery="LOCALHOST")))
     with two_hosts(segment, "--lockstep"):
-        across = runs_of(client(segment, "control", "run", *TEST_SET, "--sim", *NOISE_OFF))
+        across = runs_of(client(segment, "control", "run", *TEST_SET))
     job = main_job_across(segment, SHORT_SET[0])
-    print("\nlockstep, noise off: max |e| on one machine / across the link [um]")
+    print("\nlockstep, sensor noise on: max |e| on one machine / across the link [um]")
     for name in TEST_SET:
         a, b = local[name], across[name]
-        print(f"  {name:<16} {a['max_error_m'] * 1e6:9.4f} / {b['max_error_m'] * 1e6:9.4f}   "
-              f"RMS {a['rms_error_m'] * 1e6:8.4f} / {b['rms_error_m'] * 1e6:8.4f}   "
+        print(f"  {name:<16} {a['max_error_m'] * 1e6:.12f} / {b['max_error_m'] * 1e6:.12f}   "
+              f"RMS {a['rms_error_m'] * 1e6:.12f} / {b['rms_error_m'] * 1e6:.12f}   "
               f"max |u| {a['max_u_v']:.5f} / {b['max_u_v']:.5f} V")
         for e in (a, b):
             assert e["faults"] == 0 and e["missing"] == 0, e
-        # Not to the bit: a run's start state depends on how many periods the controller held
-        # the rig between mode 1 and the start, which the requests set in wall time -- on one
-        # machine the same runs differ by up to 0.04 um (10.409 / 10.441 um, sine-2mm-0.5Hz)
-        assert abs(a["max_error_m"] - b["max_error_m"]) < LOCKSTEP_SPREAD_M, (a, b)
-        assert abs(a["rms_error_m"] - b["rms_error_m"]) < LOCKSTEP_SPREAD_M, (a, b)
-        assert abs(a["max_u_v"] - b["max_u_v"]) < 0.01, (a, b)
-    # the README's set-up as an operator runs it: the main job on the control PC (with the noise
-    # on, as configured: its figure is not compared to the bit)
+        # to the bit: the simulator holds after the reset until the selector runs, and the
+        # session starts the trajectory before that (README, "Lockstep"), so no period of a run
+        # depends on when a request came -- on one machine or across two
+        for key in ("max_error_m", "rms_error_m", "max_u_v"):
+            assert a[key] == b[key], (key, a, b)
+    # the README's set-up as an operator runs it: the main job on the control PC
     print(f"  main job --side control: {job}")
     assert float(job.split("max |e|")[1].split("um")[0]) * 1e-6 < REQUIREMENT, job
 

@@ -18,7 +18,7 @@ from trajectory_msgs.msg import JointTrajectory
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.config_files import config_dir
 from hyd_msgs_util.launcher import NodeProcess, param_args
-from hyd_msgs_util.selector_state import NO_STATE
+from hyd_msgs_util.selector_state import HELD_AFTER_RESET, NO_STATE
 from hyd_msgs_util.valve_modes import default_mode_table
 
 MODE1 = default_mode_table().mode(1).pattern
@@ -190,6 +190,19 @@ def test_parameters_accepted_refused_and_reset(probe, processes):
     assert reply.success, reply.message
     probe.spin_until(lambda: rig.last().stamp_ns == 0, 5.0, "the reset sample")
     assert rig.last().x == pytest.approx(0.1, abs=10.5e-6)
+    # Lockstep holds after a reset while the selector holds the rig: an answer is kept, no
+    # period passes (the sample is sent again) -- whenever the operator's requests come, a run
+    # starts from the same period
+    assert HELD_AFTER_RESET in reply.message, reply.message
+    rig.pub_u.publish(messages.pump_voltage_msg(0.0, 0))
+    probe.spin_for(0.5)
+    assert {messages.sample_from_msg(m).stamp_ns for m in rig.samples[-3:]} == {0}   # re-sent
+    # the selector runs (mode 1): the kept answer steps the plant, and lockstep goes on
+    state.publish(diagnostics.status(
+        "selector: safety state", diagnostics.OK, "mode 1",
+        {"stopped": False, "cause": "", "mode": 1, "manual": False, "returning": False}))
+    probe.spin_until(lambda: rig.last().stamp_ns == PERIOD_NS, 5.0, "the kept answer's step")
+    assert [s.stamp_ns for s in rig.answer(0.0, 3)] == [2 * PERIOD_NS, 3 * PERIOD_NS, 4 * PERIOD_NS]
 
 
 def test_real_time_mode_publishes_on_its_own(probe, processes):

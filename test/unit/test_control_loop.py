@@ -132,6 +132,20 @@ def test_a_clock_restart_resets_the_law_and_drops_the_old_clocks_references(make
     assert b.u == twin.update(sample(MS), REST).u
 
 
+@pytest.mark.parametrize("make", [backstepping, pid])
+def test_the_sample_that_restarts_the_clock_is_not_judged_by_the_old_one(make):
+    """Lockstep: the node clock is the old simulated time until the new /clock comes, and that
+    may come after the reset's first sample -- which then looked seconds old."""
+    loop, told = tracking_loop(make())
+    run_30_samples(loop)
+    loop.on_reference([(0, REST), (MS, REST)])              # the new stream, sent ahead
+    (a,) = loop.on_sample(sample(0), T0 + 5_000 * MS, 0)    # the node clock not back yet
+    assert a.fault == "" and a.u == make().update(sample(0), REST).u and told.faults == []
+    # the next sample is judged again (the clock has had every chance to follow)
+    (b,) = loop.on_sample(sample(MS), T0 + 5_000 * MS, 0)
+    assert b.u == 0.0 and b.fault.startswith("stale sample")
+
+
 def test_after_a_clock_restart_a_stream_begun_before_it_counts():
     loop, told = tracking_loop(pid())
     run_30_samples(loop)

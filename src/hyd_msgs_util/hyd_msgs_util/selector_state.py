@@ -19,6 +19,10 @@ from typing import Any, Mapping
 from .valve_modes import ALL_STOP_MODE, MODE_NUMBERS
 
 NO_STATE = "no selector state heard"
+HELD_AFTER_RESET = "lockstep: held at this sample until the selector runs"
+"""What a lockstep simulator's reset reply says when it holds the loop (no period passes) until
+the selector leaves idle: a session then starts its trajectory first (RigSession.start_trajectory),
+and a run's every period is the same, whenever the requests came."""
 RIG_RUNS = "the rig runs"
 """The two refusals' opening words (a session that has just put the selector to mode 2 asks
 again while the node it asks has not heard that yet)."""

@@ -34,6 +34,7 @@ diagnostics -- is simulator_shell.SimulatedRig; this node adds the DDS sample an
 from __future__ import annotations
 
 import time
+from typing import Optional
 
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
@@ -57,7 +58,7 @@ class SimulatorNode(Node):
         # node_options (e.g. cli_args, parameter_overrides) let the composed runner configure
         # this node apart from others in the same process
         super().__init__(NODE_NAME, **node_options)
-        self.rig = SimulatedRig(self, self._emit)
+        self.rig = SimulatedRig(self, self._emit, release=self._lockstep_answer)
         self.sim = self.rig.sim
         self.pub_sample = self.create_publisher(JointState, contract.SAMPLE.name, contract.SAMPLE.qos)
         self.sample_batch = SeriesPublisher(self, contract.SAMPLE_BATCH,
@@ -78,15 +79,11 @@ class SimulatorNode(Node):
             self._refused(str(exc), "pump")
             stamp_ns, u = messages.stamp_of_bytes(data), None
         if self.rig.lockstep:
-            # an answer to the current sample advances time even if its value is refused
-            before = self.sim.counters.refused["pump"]
-            sample = self.sim.lockstep(stamp_ns, self.sim.u if u is None else u)
-            if sample is None:
-                self.rig.stale_commands += 1
+            if self.rig.held and not self.rig.selector_runs():
+                self.rig.kept = (stamp_ns, u)   # stepped once the selector runs
                 return
-            if self.sim.counters.refused["pump"] != before:
-                self._log_refusal(self.sim.counters.last_refusal)
-            self.rig.publish(sample)
+            self.rig.held = False
+            self._lockstep_answer(stamp_ns, u)
         elif u is not None:
             reason, fresh_again = self.rig.edge.pump(u, time.monotonic())
             if reason:
@@ -96,6 +93,17 @@ class SimulatorNode(Node):
                 self.get_logger().warning(
                     f"fresh pump commands again after the actuator timeout: {u:+.3f} V, "
                     f"{self.sim.describe_mode()}")
+
+    def _lockstep_answer(self, stamp_ns: int, u: Optional[float]) -> None:
+        # an answer to the current sample advances time even if its value is refused (None)
+        before = self.sim.counters.refused["pump"]
+        sample = self.sim.lockstep(stamp_ns, self.sim.u if u is None else u)
+        if sample is None:
+            self.rig.stale_commands += 1
+            return
+        if self.sim.counters.refused["pump"] != before:
+            self._log_refusal(self.sim.counters.last_refusal)
+        self.rig.publish(sample)
 
     def _on_valves(self, msg: UInt8MultiArray) -> None:
         reason, held = self.rig.edge.valves(msg.data)

@@ -29,7 +29,7 @@ from std_srvs.srv import Trigger
 from hyd_msgs_util import contract, diagnostics, realtime
 from hyd_msgs_util.ros_params import ParameterBinder
 from hyd_msgs_util.sample import MeasuredSample
-from hyd_msgs_util.selector_state import SelectorWatch, state_from_status
+from hyd_msgs_util.selector_state import HELD_AFTER_RESET, RIG_RUNS, SelectorWatch, state_from_status
 from hyd_msgs_util.series_publisher import SeriesPublisher
 from hyd_msgs_util.units import PA_PER_BAR, S_PER_NS
 from hyd_msgs_util.valve_modes import ALL_STOP_MODE
@@ -54,9 +54,17 @@ class SimulatedRig:
     docstring); `emit(sample)` is the node's own output of each sample."""
 
     def __init__(self, node: Node, emit: Callable[[MeasuredSample], None],
-                 lock: Optional[ContextManager] = None):
+                 lock: Optional[ContextManager] = None,
+                 release: Optional[Callable[[int, Optional[float]], None]] = None):
+        """`release(stamp_ns, u)`: the node's lockstep answer, given one kept while held after a
+        reset (hold_after_reset); None: this node's lockstep does not hold after a reset."""
         self.node = node
         self._emit = emit
+        self._release = release
+        self.held = False
+        """Lockstep, after a reset, until the selector runs: answers are kept, not stepped."""
+        self.kept: Optional[tuple[int, Optional[float]]] = None
+        """The newest answer (stamp [ns], u [V] or None if refused) kept while held."""
         self.lock = lock if lock is not None else contextlib.nullcontext()
         self.selector = SelectorWatch(MOVES)   # before the binder: its checks read it
         self.params: Optional[ParameterBinder] = None
@@ -166,6 +174,14 @@ class SimulatedRig:
             self.node.get_logger().warning(line, throttle_duration_sec=1.0)
         elif level:
             self.node.get_logger().info(line)
+        if self.held and self.selector_runs():
+            self.held, kept = False, self.kept
+            if kept is not None and kept[0] == self.sim.last_sample.stamp_ns:
+                self._release(*kept)   # the answer that came before this state did
+
+    def selector_runs(self) -> bool:
+        """The selector's newest state has it running the rig (not idle, not latched, heard)."""
+        return self.selector.refusal().startswith(RIG_RUNS)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         with self.lock:
@@ -179,12 +195,16 @@ class SimulatedRig:
             if self.lockstep:
                 self.pacer.restart()
                 self._paced_stamp_ns = None
+                # held (a node that can): no period passes until the selector runs, so a run's
+                # first period after a reset does not hang on when the operator's requests came
+                self.held, self.kept = self._release is not None, None
                 self.publish(self.sim.last_sample)  # restarts the loop
             else:
                 self.stepper.rephase()  # the reset state goes out on the timer's phase
             response.success = True
             response.message = (f"reset to x = {self.sim.initial.x:.4f} m, p_L = "
-                                f"{self.sim.initial.p_l / PA_PER_BAR:.2f} bar, {self.sim.describe_mode()}")
+                                f"{self.sim.initial.p_l / PA_PER_BAR:.2f} bar, {self.sim.describe_mode()}"
+                                + (f"; {HELD_AFTER_RESET}" if self.held else ""))
             self.node.get_logger().info(response.message)
             return response
 

@@ -141,11 +141,13 @@ class PumpCommandLoop:
         self.samples += 1
         self._last_arrival = now_ns
         last = self._last_sample
+        restarted = False
         if last is not None:
             if s.stamp_ns == last.stamp_ns and s == last:
                 return self._answer_again(s)
-            if clock_restarted(last.stamp_ns, last.values(), s.stamp_ns, s.values(),
-                               self.period_ns):
+            restarted = clock_restarted(last.stamp_ns, last.values(), s.stamp_ns, s.values(),
+                                        self.period_ns)
+            if restarted:
                 self._restart_clock(s.stamp_ns, wall_ns)
         self._last_sample = s
         refs = self.refs
@@ -154,7 +156,10 @@ class PumpCommandLoop:
             if refs.give_up_waiting(s.stamp_ns, AWAIT_STREAM_NS, wall_ns - self._restarted_wall_ns):
                 self.events.stream_not_begun(refs.ignored)
         age = now_ns - s.stamp_ns
-        if age > self.settings.stale_after_ns:
+        # (not the sample that restarts the clock: in lockstep the node clock is the old one
+        # until the new /clock arrives, which may come after the sample -- a 5.6 s "stale"
+        # first sample after a reset, 0 V for it or not as the race went, was seen)
+        if age > self.settings.stale_after_ns and not restarted:
             return [self._safe(s.stamp_ns, f"stale sample ({age * 1e-6:.1f} ms old)")]
         if refs is None:
             return [self._control(s, None)]

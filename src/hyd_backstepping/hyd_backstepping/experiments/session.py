@@ -30,7 +30,7 @@ from hyd_io_bridge.selector import LATCHED, NEVER_SAMPLED, STALE_SAMPLES
 from hyd_msgs_util import contract, diagnostics, messages
 from hyd_msgs_util.realtime import PENDING
 from hyd_msgs_util.sample import GROUND_TRUTH_CHANNELS
-from hyd_msgs_util.selector_state import NO_STATE, RIG_RUNS
+from hyd_msgs_util.selector_state import HELD_AFTER_RESET, NO_STATE, RIG_RUNS
 from hyd_msgs_util.stop_causes import StopCause
 from hyd_msgs_util.units import NS_PER_S
 from hyd_msgs_util.valve_modes import ALL_STOP_MODE, default_mode_table
@@ -255,8 +255,8 @@ class RigSession(GraphClient):
             self.safety.get("mode") == str(IDLE_MODE) and self.safety.get("returning") == "False"),
             10.0, "mode 2 on the selector")
 
-    def _while_rig_state_travels(self, action, timeout: float = 10.0) -> None:
-        """`action()`, asked again while the simulator refuses it for a selector state it has not
+    def _while_rig_state_travels(self, action, timeout: float = 10.0):
+        """`action()` (its result), asked again while the simulator refuses it for a selector state it has not
         heard yet: this session saw mode 2, the simulator gets the same message on its own way
         (a restarted simulator: once discovery has matched it with the selector)."""
         end = time.monotonic() + timeout
@@ -304,8 +304,15 @@ class RigSession(GraphClient):
             reply = self._call(self._reset, contract.SIM_RESET_SERVICE, 30.0)
             if not reply.success:
                 raise SessionError(f"simulator reset failed: {reply.message}")
-        self._while_rig_state_travels(reset_sim)
-        self.ensure_running(reset)
+            return reply.message
+        held = HELD_AFTER_RESET in self._while_rig_state_travels(reset_sim)
+        # A lockstep simulator that holds after the reset: no period passes until the selector
+        # runs, so the trajectory is started first (its first point a fixed number of periods
+        # after the reset) and mode 1 then starts the clock -- every run of it the same. Else
+        # mode 1 first: in real time a trajectory started while the selector idles runs away
+        # from a piston that stands.
+        if not held:
+            self.ensure_running(reset)
         self.rec = _Recorder(status=self.rec.status, controller=self.rec.controller,
                              controller_stamp=self.rec.controller_stamp)
         # Recording from before the start request: the run's first sample can arrive before the
@@ -322,6 +329,8 @@ class RigSession(GraphClient):
             self._pause(0.05)
         self.spin_until(lambda: self.rec.status is not None and self.rec.status.trajectory == name
                         and self.rec.status.state in (RUNNING, DONE), 30.0, f"{name} to start")
+        if held:
+            self.ensure_running(reset)
         return self.rec.status.start_ns
 
     def stop_trajectory(self) -> None:
