@@ -12,7 +12,10 @@ samples in batches (/hyd/sample/batch) and, for evaluation, the true state in ba
   runs deterministically and as fast as the graph can go. /clock is sent every 20 ms of
   simulated time (and at a reset), not every period: the watchdogs that read it act on tens of
   milliseconds. If no answer comes within `lockstep_resend_s`, the current sample is sent again
-  (a best-effort sample may be lost).
+  (a best-effort sample may be lost). After a reset it holds while the selector holds the rig:
+  an answer is kept, not stepped, until the selector's state says it runs (SimulatedRig.held;
+  the reset reply says so: HELD_AFTER_RESET), so no period of a run depends on when the
+  operator's requests came.
 - Real time: the pump command has an age limit of its own (`actuator_timeout_s`, read-only;
   rule 3 of issue 12: a dead selector leaves no voltage on the outputs). A valid pump command
   older than that on the steady clock -- the selector died or froze -- puts the pump at 0 V and
