@@ -194,9 +194,11 @@ def test_parameters_accepted_refused_and_reset(probe, processes):
     # period passes (the sample is sent again) -- whenever the operator's requests come, a run
     # starts from the same period
     assert HELD_AFTER_RESET in reply.message, reply.message
+    since = len(rig.samples) - 1   # the reset sample
     rig.pub_u.publish(messages.pump_voltage_msg(0.0, 0))
     probe.spin_for(0.5)
-    assert {messages.sample_from_msg(m).stamp_ns for m in rig.samples[-3:]} == {0}   # re-sent
+    # (re-sent every lockstep_resend_s, as an unanswered one: how often in 0.5 s is the machine's)
+    assert {messages.sample_from_msg(m).stamp_ns for m in rig.samples[since:]} == {0}
     # the selector runs (mode 1): the kept answer steps the plant, and lockstep goes on
     state.publish(diagnostics.status(
         "selector: safety state", diagnostics.OK, "mode 1",
