@@ -12,7 +12,10 @@ samples in batches (/hyd/sample/batch) and, for evaluation, the true state in ba
   runs deterministically and as fast as the graph can go. /clock is sent every 20 ms of
   simulated time (and at a reset), not every period: the watchdogs that read it act on tens of
   milliseconds. If no answer comes within `lockstep_resend_s`, the current sample is sent again
-  (a best-effort sample may be lost).
+  (a best-effort sample may be lost). After a reset it holds while the selector holds the rig:
+  an answer is kept, not stepped, until the selector's state says it runs (SimulatedRig.held;
+  the reset reply says so: HELD_AFTER_RESET), so no period of a run depends on when the
+  operator's requests came.
 - Real time: the pump command has an age limit of its own (`actuator_timeout_s`, read-only;
   rule 3 of issue 12: a dead selector leaves no voltage on the outputs). A valid pump command
   older than that on the steady clock -- the selector died or froze -- puts the pump at 0 V and
@@ -34,6 +37,7 @@ diagnostics -- is simulator_shell.SimulatedRig; this node adds the DDS sample an
 from __future__ import annotations
 
 import time
+from typing import Optional
 
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
@@ -57,7 +61,7 @@ class SimulatorNode(Node):
         # node_options (e.g. cli_args, parameter_overrides) let the composed runner configure
         # this node apart from others in the same process
         super().__init__(NODE_NAME, **node_options)
-        self.rig = SimulatedRig(self, self._emit)
+        self.rig = SimulatedRig(self, self._emit, release=self._lockstep_answer)
         self.sim = self.rig.sim
         self.pub_sample = self.create_publisher(JointState, contract.SAMPLE.name, contract.SAMPLE.qos)
         self.sample_batch = SeriesPublisher(self, contract.SAMPLE_BATCH,
@@ -78,15 +82,11 @@ class SimulatorNode(Node):
             self._refused(str(exc), "pump")
             stamp_ns, u = messages.stamp_of_bytes(data), None
         if self.rig.lockstep:
-            # an answer to the current sample advances time even if its value is refused
-            before = self.sim.counters.refused["pump"]
-            sample = self.sim.lockstep(stamp_ns, self.sim.u if u is None else u)
-            if sample is None:
-                self.rig.stale_commands += 1
+            if self.rig.held and not self.rig.selector_runs():
+                self.rig.kept = (stamp_ns, u)   # stepped once the selector runs
                 return
-            if self.sim.counters.refused["pump"] != before:
-                self._log_refusal(self.sim.counters.last_refusal)
-            self.rig.publish(sample)
+            self.rig.held = False
+            self._lockstep_answer(stamp_ns, u)
         elif u is not None:
             reason, fresh_again = self.rig.edge.pump(u, time.monotonic())
             if reason:
@@ -96,6 +96,17 @@ class SimulatorNode(Node):
                 self.get_logger().warning(
                     f"fresh pump commands again after the actuator timeout: {u:+.3f} V, "
                     f"{self.sim.describe_mode()}")
+
+    def _lockstep_answer(self, stamp_ns: int, u: Optional[float]) -> None:
+        # an answer to the current sample advances time even if its value is refused (None)
+        before = self.sim.counters.refused["pump"]
+        sample = self.sim.lockstep(stamp_ns, self.sim.u if u is None else u)
+        if sample is None:
+            self.rig.stale_commands += 1
+            return
+        if self.sim.counters.refused["pump"] != before:
+            self._log_refusal(self.sim.counters.last_refusal)
+        self.rig.publish(sample)
 
     def _on_valves(self, msg: UInt8MultiArray) -> None:
         reason, held = self.rig.edge.valves(msg.data)
