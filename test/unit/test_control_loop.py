@@ -136,7 +136,7 @@ def test_a_clock_restart_resets_the_law_and_drops_the_old_clocks_references(make
 def test_the_sample_that_restarts_the_clock_is_not_judged_by_the_old_one(make):
     """Lockstep: the node clock is the old simulated time until the new /clock comes, and that
     may come after the reset's first sample -- which then looked seconds old."""
-    loop, told = tracking_loop(make())
+    loop, told = tracking_loop(make(), dataclasses.replace(SETTINGS, simulated_clock=True))
     run_30_samples(loop)
     loop.on_reference([(0, REST), (MS, REST)])              # the new stream, sent ahead
     (a,) = loop.on_sample(sample(0), T0 + 5_000 * MS, 0)    # the node clock not back yet
@@ -144,6 +144,17 @@ def test_the_sample_that_restarts_the_clock_is_not_judged_by_the_old_one(make):
     # the next sample is judged again (the clock has had every chance to follow)
     (b,) = loop.on_sample(sample(MS), T0 + 5_000 * MS, 0)
     assert b.u == 0.0 and b.fault.startswith("stale sample")
+
+
+@pytest.mark.parametrize("make", [backstepping, pid])
+def test_in_real_time_a_sample_stamped_back_in_time_is_judged_stale(make):
+    """The lockstep exemption above is for a simulated clock only: in real time the node clock
+    is the wall's, and a sample that looks like a restart but is seconds old is old."""
+    loop, told = tracking_loop(make())
+    run_30_samples(loop)
+    loop.on_reference([(0, REST), (MS, REST)])
+    (a,) = loop.on_sample(sample(0), T0 + 5_000 * MS, 0)
+    assert a.u == 0.0 and a.fault.startswith("stale sample")
 
 
 def test_after_a_clock_restart_a_stream_begun_before_it_counts():

@@ -73,6 +73,9 @@ class LoopSettings:
     reference_max_age_ns: int = 0
     answer_silence: bool = True
     """Answer 0 V when samples stop for `stale_after_ns` (the tracking controllers do)."""
+    simulated_clock: bool = False
+    """The node clock is the simulator's /clock (use_sim_time): after a lockstep reset it is the
+    old clock until the new /clock arrives, and that may come after the first sample."""
 
 
 class Answer(NamedTuple):
@@ -156,10 +159,11 @@ class PumpCommandLoop:
             if refs.give_up_waiting(s.stamp_ns, AWAIT_STREAM_NS, wall_ns - self._restarted_wall_ns):
                 self.events.stream_not_begun(refs.ignored)
         age = now_ns - s.stamp_ns
-        # (not the sample that restarts the clock: in lockstep the node clock is the old one
-        # until the new /clock arrives, which may come after the sample -- a 5.6 s "stale"
-        # first sample after a reset, 0 V for it or not as the race went, was seen)
-        if age > self.settings.stale_after_ns and not restarted:
+        # (on a simulated clock, not the sample that restarts it: the node clock is the old one
+        # until the new /clock arrives, which may come after the sample -- a 5.6 s "stale" first
+        # sample after a reset, 0 V for it or not as the race went, was seen. In real time a
+        # sample stamped back in time is judged like any other: old is old.)
+        if age > self.settings.stale_after_ns and not (restarted and self.settings.simulated_clock):
             return [self._safe(s.stamp_ns, f"stale sample ({age * 1e-6:.1f} ms old)")]
         if refs is None:
             return [self._control(s, None)]

@@ -99,10 +99,11 @@ def tracking_report(loop: PumpCommandLoop, extra: Mapping[str, Any]) -> tuple[in
     return level, message, values
 
 
-def loop_settings(v: Mapping[str, Any], answer_silence: bool) -> LoopSettings:
+def loop_settings(v: Mapping[str, Any], answer_silence: bool, simulated_clock: bool) -> LoopSettings:
     """The loop's limits from the node's parameters (the reference ones where it has them)."""
     return LoopSettings(int(v["stale_after_s"] * NS_PER_S), int(v.get("reference_timeout_s", 0.0) * NS_PER_S),
-                        int(v.get("reference_max_age_s", 0.0) * NS_PER_S), answer_silence)
+                        int(v.get("reference_max_age_s", 0.0) * NS_PER_S), answer_silence,
+                        simulated_clock)
 
 
 class _LoggedEvents(LoopEvents):
@@ -140,7 +141,8 @@ class PumpCommandNode(Node):
         v = self.params.values
         self.period_ns = int(round(NS_PER_S / v["rate_hz"]))
         law = role.build(self)
-        self.loop = PumpCommandLoop(law, self.period_ns, loop_settings(v, role.answer_silence),
+        self.loop = PumpCommandLoop(law, self.period_ns,
+                                    loop_settings(v, role.answer_silence, self._sim_time()),
                                     role.follows_reference, _LoggedEvents(self))
         self.params.on_change = self._on_change
         self.pub_u = self.create_publisher(JointState, contract.CONTROL_COMMAND.name,
@@ -165,8 +167,13 @@ class PumpCommandNode(Node):
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.get_logger().info(role.describe())
 
+    def _sim_time(self) -> bool:
+        """The node clock is the simulator's /clock (use_sim_time)."""
+        return bool(self.get_parameter("use_sim_time").value)
+
     def _on_change(self, changed: dict[str, Any]) -> None:
-        self.loop.settings = loop_settings(self.params.values, self.role.answer_silence)
+        self.loop.settings = loop_settings(self.params.values, self.role.answer_silence,
+                                           self._sim_time())
         self.role.on_change(changed)
 
     # ------------------------------------------------------------------ inputs
