@@ -56,7 +56,12 @@ def test_contract_encoder_zero_valves_and_a_dropped_connection(processes, probe,
     assert probe.call(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=3), Trigger.Request()).success
     probe.spin_until(lambda: latest(diag, "plant_sim").get("mode") == "3", 5.0, "mode 3 on the rig")
     assert probe.call(Trigger, contract.SELECTOR_MODE_SERVICE.format(n=2), Trigger.Request()).success
-    probe.spin_for(0.5)  # mode 2 holds: let the piston come to rest
+    # mode 2 holds: let the piston come to rest -- for 1 s of the rig's time, not of the wall's
+    # (lockstep: 0.5 s of wall time was 0.2 s of the rig's on a slow CI run, and the piston still
+    # crept three counts after the zeroing)
+    rested_from = messages.sample_from_msg(samples[-1]).stamp_ns
+    probe.spin_until(lambda: messages.sample_from_msg(samples[-1]).stamp_ns - rested_from >= 1e9,
+                     20.0, "1 s of rig time in mode 2")
     # zeroing moves x: the bridge allows it only once it has heard mode 2 (issue 12 rule 7)
     probe.spin_until(lambda: br.output().rfind("moving the rig allowed")
                      > br.output().rfind("moving the rig refused"), 5.0, "the bridge hearing mode 2")
