@@ -53,7 +53,10 @@ def test_bridge_refuses_zeroing_and_the_offset_while_the_selector_runs(modbus_gr
                              f"{op.values()}; bridge: {last_verdict(br)!r}; virtual rig: "
                              f"{last_verdict(rig)!r})")
     reply = op.trigger("/hyd/io/zero_encoder")
-    assert not reply.success and "mode 1" in reply.message, reply.message
+    # (accepted: the bridge heard mode 1, so the selector left it meanwhile -- a trip, which the
+    # state's cause and the graph's warnings name)
+    assert not reply.success and "mode 1" in reply.message, \
+        (reply.message, op.values(), last_verdict(br), op.trouble())
     refusals = [reply.message]
     r, = probe.set_parameters("io_bridge", {"sensors.encoder_offset": 0.2})
     # (an acceptance here: what the selector said then -- a trip meanwhile would allow it)

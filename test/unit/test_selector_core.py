@@ -146,6 +146,19 @@ def test_watchdog_names_missing_samples_when_the_controller_answered_every_one()
     assert sel.cause.startswith("no sample for 51 ms") and "watchdog" in sel.cause, sel.cause
 
 
+def test_watchdog_names_missing_samples_when_the_last_one_never_reached_the_controller():
+    """The plant killed between the deliveries of its last sample: the selector has it, the
+    controller does not -- still the samples that stopped, not the controller."""
+    sel = running(sample_timeout_s=0.1)
+    for k in range(1, 20):
+        sel.on_sample(sample(k), k * MS, k * 1e-3)
+        sel.on_controller(k * MS, 1.0, k * MS + MS // 2, k * 1e-3 + 5e-4)
+    sel.on_sample(sample(20), 20 * MS, 0.020)               # unanswered, and the last one
+    act = sel.tick(70 * MS, 0.070)
+    assert act is not None and act.u == 0.0
+    assert sel.cause_code is StopCause.NO_SAMPLE and sel.cause.startswith("no sample for 50 ms"), sel.cause
+
+
 def test_wall_watchdog_trips_when_simulated_time_stands_still():
     sel = running()
     sel.on_controller(1 * MS, 1.0, MS, 0.0)

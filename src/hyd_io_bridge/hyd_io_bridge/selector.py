@@ -348,6 +348,13 @@ class Selector:
         return ""
 
     # ------------------------------------------------------------------ inputs
+    def _samples_stopped(self, ctrl_time: int, now_ns: int) -> bool:
+        """At a watchdog trip: the samples stopped, not the controller -- it answered the newest
+        one, or none came for half the watchdog (tens of periods: a simulator SIGKILLed between
+        the deliveries of its last sample, which reached the selector and not the controller)."""
+        gone = now_ns - self.last.sample_time
+        return self.last.sample_time <= ctrl_time or gone > self.limits.watchdog_s * NS_PER_S / 2
+
     def on_controller(self, stamp_ns: int, u: float, now_ns: int, wall: float) -> Optional[Actuation]:
         """The automatic controller's command for the sample of `stamp_ns`; forwarded at once in
         a forwarding mode if that sample is after the fence."""
@@ -436,8 +443,7 @@ class Selector:
                 self.last.ctrl_time, self.last.ctrl_wall = now_ns, wall  # start the watchdog
                 return None
             if now_ns - ref_t > lim.watchdog_s * NS_PER_S:
-                if self.last.sample_time <= ref_t:
-                    # the controller answered the newest sample: it is the samples that stopped
+                if self._samples_stopped(ref_t, now_ns):
                     # (same trip, same time; the cause an operator needs is the missing samples)
                     return self.all_stop(
                         f"{NO_SAMPLE} {(now_ns - self.last.sample_time) * 1e-6:.0f} ms, so no "

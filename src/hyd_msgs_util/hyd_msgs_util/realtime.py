@@ -262,6 +262,13 @@ def raise_to_realtime(priority: int, lock: bool, affinity: Sequence[int] = (),
             refused.append(problem)
         else:
             done.append(f"on CPU {', '.join(map(str, cpus))}")
+    # the memory locked and the heap frozen before the raise, at the normal priority: under load
+    # the two took 225-335 ms, and at SCHED_FIFO on a pinned CPU that long starves every other
+    # loop process pinned there at the same priority (a restarted node's start-up tripped the
+    # running graph's watchdogs)
+    locked = locked_now(lock)
+    if freeze and (priority or lock):
+        freeze_heap()
     if priority:
         raised, problem = set_fifo(priority)
         if problem:
@@ -277,10 +284,7 @@ def raise_to_realtime(priority: int, lock: bool, affinity: Sequence[int] = (),
             spared = [thread_name(t) for t in thread_ids() if spins(t)]
             done.append(f"SCHED_FIFO priority {priority} ({raised} threads"
                         + (f"; {', '.join(spared)} at the normal priority)" if spared else ")"))
-    report = RealtimeReport(tuple(done), tuple(refused)) + locked_now(lock)
-    if freeze and (priority or lock):
-        freeze_heap()
-    return report
+    return RealtimeReport(tuple(done), tuple(refused)) + locked
 
 
 def freeze_heap() -> None:
