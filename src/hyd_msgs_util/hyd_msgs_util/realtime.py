@@ -262,10 +262,9 @@ def raise_to_realtime(priority: int, lock: bool, affinity: Sequence[int] = (),
             refused.append(problem)
         else:
             done.append(f"on CPU {', '.join(map(str, cpus))}")
-    # the memory locked and the heap frozen before the raise, at the normal priority: under load
-    # the two took 225-335 ms, and at SCHED_FIFO on a pinned CPU that long starves every other
-    # loop process pinned there at the same priority (a restarted node's start-up tripped the
-    # running graph's watchdogs)
+    # the memory locked and the heap frozen before the raise, at the normal priority, as
+    # node_main does for the nodes: the two take a while, and done at SCHED_FIFO on a pinned CPU
+    # they would starve the loop processes pinned there at the same priority meanwhile
     locked = locked_now(lock)
     if freeze and (priority or lock):
         freeze_heap()
