@@ -10,15 +10,13 @@ Figures are printed (pytest -s shows them).
 import re
 
 import pytest
-from support.fault_graph import TRAJ, first_of_the_stop, loop_runs_again, running_graph, wait_stopped
+from support.fault_graph import (TRAJ, WATCHDOG_S, first_of_the_stop, loop_runs_again, running_graph,
+                                 wait_stopped)
 
 from hyd_backstepping.graph.spec import graph_nodes
-from hyd_msgs_util.config_files import config_path, read_parameter_file
 from hyd_msgs_util.stop_causes import StopCause
 
-SAFETY = read_parameter_file(config_path("selector.yaml"), "selector")
 PERIOD_S = 1e-3
-WATCHDOG_S = SAFETY["safety.watchdog_s"]
 # The graph runs with its configured limits (50 ms watchdog, 0.1 s sample timeout): its loop runs
 # at a real-time priority on a core of its own (config/realtime.yaml), so a busy machine does not
 # stall it past them. (Before, on this 2-core VM, these tests needed 3x the limits, repeated a

@@ -15,11 +15,18 @@ from hyd_backstepping.experiments.acceptance import LOAD_PRESSURE
 from hyd_backstepping.graph.start import start_node
 from hyd_backstepping.reference.trajectories import load_trajectory_file
 from hyd_msgs_util import contract, diagnostics, messages
-from hyd_msgs_util.config_files import config_path
+from hyd_msgs_util.config_files import config_path, read_parameter_file
+from hyd_msgs_util.units import NS_PER_S
 from hyd_msgs_util.launcher import ProcessGroup
 from hyd_msgs_util.stop_causes import StopCause
 
 TRAJ = load_trajectory_file(config_path("trajectories.yaml"))
+WATCHDOG_S = read_parameter_file(config_path("selector.yaml"), "selector")["safety.watchdog_s"]
+RATE_HZ = read_parameter_file(config_path("plant_sim.yaml"), "plant_sim")["rate_hz"]
+WINDOW_NS = 1_500_000_000
+"""How long the loop must run after a restart and a reset (1.5 s of the rig's time) [ns]."""
+FIRST_COMMAND_S = 0.2
+"""The controller's first command reaches the pump within this of the reset's first row [s]."""
 
 
 class Graph:
@@ -123,12 +130,32 @@ def loop_runs_again(g: Graph, expected: StopCause) -> str:
     # however late they come (seen on a slow spell: 791 counted in 1.5 s of this clock)
     s.spin_until(lambda: len(g.pump) > n, 10.0, "the pump commands after the reset")
     t0 = g.pump[n][0]
-    s.spin_until(lambda: g.pump[-1][0] >= t0 + 1_500_000_000, 10.0,
+    s.spin_until(lambda: g.pump[-1][0] >= t0 + WINDOW_NS, 10.0,
                  "the pump commands of 1.5 s after the reset")
-    window = [u for t, u in g.pump[n:] if t < t0 + 1_500_000_000]
-    driven = sum(1 for u in window if u != 0.0)
-    assert driven > 1000, f"only {driven} controller commands of {len(window)} on the pump in 1.5 s"
-    return f"loop running again ({driven} commands in 1.5 s)"
+    return controller_drives([(t, u) for t, u in g.pump[n:] if t < t0 + WINDOW_NS])
+
+
+def controller_drives(window: list[tuple[int, float]]) -> str:
+    """The pump commands (stamp [ns], u [V]) of WINDOW_NS after a reset are the controller's:
+    after the selector's own 0 V of the mode change (the rows in flight, tens of ms), every one is
+    non-zero (an idle or faulted controller answers 0 V), and no two are further apart than the
+    watchdog (the selector would trip on a longer silence). How many of the periods were
+    answered is a figure of the machine's load, printed, not judged: on a VM with 20 % of its
+    CPU stolen the loop answered 45-70 % of them (issue 16's CI: 482 in 1.5 s), and the
+    benchmarks measure that (bench_control_loop)."""
+    first = next((i for i, (_, u) in enumerate(window) if u != 0.0), None)
+    assert first is not None, f"no controller command among the {len(window)} after the reset"
+    t_first = (window[first][0] - window[0][0]) / NS_PER_S
+    assert t_first < FIRST_COMMAND_S, f"the controller drove the pump only {t_first:.3f} s after the reset"
+    driven = window[first:]
+    zeros = [t for t, u in driven if u == 0.0]
+    assert not zeros, (f"0 V on the pump {len(zeros)} times after the controller's first command, "
+                       f"first {(zeros[0] - window[0][0]) / NS_PER_S:.3f} s after the reset")
+    gap = max((b - a for (a, _), (b, _) in zip(driven, driven[1:])), default=0) / NS_PER_S
+    assert gap < WATCHDOG_S, f"a {gap * 1e3:.0f} ms silence among the controller's commands"
+    return (f"loop running again: {len(driven)} controller commands in 1.5 s "
+            f"({len(driven) / (WINDOW_NS / NS_PER_S) / RATE_HZ:.0%} of the periods; longest gap "
+            f"{gap * 1e3:.0f} ms, first {t_first * 1e3:.0f} ms after the reset)")
 
 
 def first_of_the_stop(pump):
