@@ -8,6 +8,7 @@ import os
 import threading
 import time
 from dataclasses import dataclass
+from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.experimental import EventsExecutor
@@ -110,7 +111,7 @@ class Watcher:
         self.safety: list[tuple[float, dict]] = []      # (time.time(), values)
         self.manual: list[tuple[float, float, float]] = []  # (monotonic, stamp [s], u [V])
         self.x: list[tuple[int, float]] = []            # (stamp ns, x [m]) from the batches
-        self.ctrl: list[tuple[int, float]] = []         # (stamp ns, u [V]): the controller's
+        self.ctrl_u: Optional[float] = None             # the controller's newest command [V]
         self.node.create_subscription(DiagnosticStatus, contract.SAFETY_STATE.name,
                                       self._on_safety, every_message(contract.SAFETY_STATE))
         self.node.create_subscription(JointState, contract.MANUAL_COMMAND.name, self._on_manual,
@@ -149,14 +150,15 @@ class Watcher:
 
     def _on_command_batch(self, data):
         _, rows = messages.series_from_bytes(data, [contract.PUMP_CHANNEL])
-        with self.lock:
-            self.ctrl = (self.ctrl + [(stamp, values[0]) for stamp, values in rows])[-5000:]
+        if rows:
+            with self.lock:
+                self.ctrl_u = rows[-1][1][0]
 
     def newest_ctrl_u(self, timeout: float = 2.0) -> float:
         """The controller's newest command [V] (its batches come every 20 ms)."""
-        self.wait(lambda: self.ctrl, timeout, "controller command batch")
+        self.wait(lambda: self.ctrl_u is not None, timeout, "controller command batch")
         with self.lock:
-            return self.ctrl[-1][1]
+            return self.ctrl_u
 
     def state(self) -> dict:
         with self.lock:
