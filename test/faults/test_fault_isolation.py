@@ -60,28 +60,64 @@ def observe_both_domains(probe):
 
 
 def test_discovery_defaults_to_localhost_and_an_operator_setting_wins(monkeypatch):
-    monkeypatch.delenv(DISCOVERY_ENV, raising=False)
+    from hyd_msgs_util.node_main import DDS_PROFILES_ENV, STATIC_PEERS_ENV
+    # a copy: what the code sets must not outlive the test (monkeypatch undoes only what it set
+    # itself -- a profile file left in this process's environment went to every later node)
+    monkeypatch.setattr(os, "environ", dict(os.environ))
+    for name in (DISCOVERY_ENV, DDS_PROFILES_ENV, STATIC_PEERS_ENV):
+        monkeypatch.delenv(name, raising=False)
+    # one machine: LOCALHOST kept by the loopback profile, which rmw is told to take as it is
     assert default_discovery_to_localhost() == "LOCALHOST"
-    assert os.environ[DISCOVERY_ENV] == "LOCALHOST"
-    monkeypatch.setenv(DISCOVERY_ENV, "SUBNET")     # a rig PC on the lab network, set on purpose
-    assert default_discovery_to_localhost() == "SUBNET"
+    assert os.environ[DISCOVERY_ENV] == "SYSTEM_DEFAULT"
+    assert Path(os.environ[DDS_PROFILES_ENV]).name == "fastdds_localhost.xml"
+    assert default_discovery_to_localhost() == "LOCALHOST"   # again, or in a child: the same
+    assert os.environ[DISCOVERY_ENV] == "SYSTEM_DEFAULT"
+    for env in ({DISCOVERY_ENV: "SUBNET"},                              # a rig PC on the lab network
+                {DISCOVERY_ENV: "LOCALHOST", STATIC_PEERS_ENV: "10.0.0.2"}):  # or its unicast peers
+        monkeypatch.delenv(DDS_PROFILES_ENV, raising=False)
+        for k, v in env.items():
+            monkeypatch.setenv(k, v)
+        assert default_discovery_to_localhost() == env[DISCOVERY_ENV]
+        assert os.environ[DISCOVERY_ENV] == env[DISCOVERY_ENV]          # rmw's own set-up
+        assert Path(os.environ[DDS_PROFILES_ENV]).name == "fastdds_profiles.xml"
+
+
+NS = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+
+
+def _heartbeat(root) -> tuple[int, int]:
+    writer = root.find("d:profiles/d:data_writer", NS)
+    assert writer.get("is_default_profile") == "true"
+    period = writer.find("d:times/d:heartbeatPeriod", NS)
+    return int(period.find("d:sec", NS).text), int(period.find("d:nanosec", NS).text)
 
 
 def test_every_process_takes_the_projects_dds_profile_unless_the_operator_names_another(
         monkeypatch, tmp_path):
-    """config/fastdds_profiles.xml: reliable writers' heartbeat every 50 ms (a lost datagram
-    repaired within ~60 ms, not Fast DDS's 3 s -- test_multi_host.py's lossy link shows why)."""
+    """config/fastdds_profiles.xml and fastdds_localhost.xml: reliable writers' heartbeat every
+    50 ms in both (a lost datagram repaired within ~60 ms, not Fast DDS's 3 s --
+    test_multi_host.py's lossy link shows why); the localhost one a UDP-only participant on
+    127.0.0.1 without multicast (that it maps no shared memory and still talks to a stock
+    participant: test_realtime_graph.py)."""
     import xml.etree.ElementTree as ET
     from hyd_msgs_util.node_main import DDS_PROFILES_ENV, default_dds_profiles
-    monkeypatch.delenv(DDS_PROFILES_ENV, raising=False)
-    path = Path(default_dds_profiles())
-    assert os.environ[DDS_PROFILES_ENV] == str(path) and path.is_file()
-    assert path.read_text() == (Path(__file__).resolve().parents[2] / "config" / path.name).read_text()
-    ns = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
-    writer = ET.parse(path).getroot().find("d:profiles/d:data_writer", ns)
-    assert writer.get("is_default_profile") == "true"
-    period = writer.find("d:times/d:heartbeatPeriod", ns)
-    assert (int(period.find("d:sec", ns).text), int(period.find("d:nanosec", ns).text)) == (0, 50_000_000)
+    monkeypatch.setattr(os, "environ", dict(os.environ))   # (see the test above)
+    config = Path(__file__).resolve().parents[2] / "config"
+    roots = {}
+    for discovery, name in (("SUBNET", "fastdds_profiles.xml"), ("LOCALHOST", "fastdds_localhost.xml")):
+        monkeypatch.delenv(DDS_PROFILES_ENV, raising=False)
+        monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
+        path = Path(default_dds_profiles(discovery))
+        assert os.environ[DDS_PROFILES_ENV] == str(path) and path.name == name and path.is_file()
+        assert path.read_text() == (config / name).read_text()
+        roots[name] = ET.parse(path).getroot()
+        assert _heartbeat(roots[name]) == (0, 50_000_000), name
+    rtps = roots["fastdds_localhost.xml"].find("d:profiles/d:participant/d:rtps", NS)
+    assert rtps.find("d:useBuiltinTransports", NS).text == "false"
+    transport = roots["fastdds_localhost.xml"].find("d:profiles/d:transport_descriptors/d:transport_descriptor", NS)
+    assert transport.find("d:type", NS).text == "UDPv4"
+    assert [a.text for a in transport.findall("d:interfaceWhiteList/d:address", NS)] == ["127.0.0.1"]
+    assert rtps.find("d:builtin/d:metatrafficMulticastLocatorList", NS) is None
     own = tmp_path / "mine.xml"
     monkeypatch.setenv(DDS_PROFILES_ENV, str(own))   # an operator's own profile wins
-    assert default_dds_profiles() == str(own)
+    assert default_dds_profiles("LOCALHOST") == str(own)

@@ -134,3 +134,25 @@ def test_the_loop_runs_at_fifo_on_one_core_and_the_observers_do_not(graph):
         assert all(scheduling_of(t) == (os.SCHED_OTHER, 0) for t in tids), exe
         assert sorted(os.sched_getaffinity(proc.proc.pid)) == everything, exe
         assert locked_bytes(proc.proc.pid) == 0, exe
+
+
+def _shared_memory_segments(pid: int) -> list[str]:
+    """Fast DDS's shared-memory segments mapped by process `pid` (/proc/<pid>/maps)."""
+    with open(f"/proc/{pid}/maps") as f:
+        return sorted({line.split()[-1] for line in f if "/dev/shm/fastrtps" in line})
+
+
+def test_the_graph_talks_over_the_loopback_and_maps_no_shared_memory(graph):
+    """config/fastdds_localhost.xml: on one machine every node of the graph is a UDP-only
+    participant on 127.0.0.1 -- opening a joining reader's shared-memory port stalled the loop
+    333 ms (why, in the file). This test process is a stock LOCALHOST participant (shared memory
+    and UDP), and it hears the graph and is heard by it: the topics above reach it, and the
+    selector, which answers its reset and mode requests, runs."""
+    for exe in (*LOOP, *OBSERVERS):
+        proc = graph.node(exe)
+        assert _shared_memory_segments(proc.proc.pid) == [], (exe, _shared_memory_segments(proc.proc.pid))
+        env = open(f"/proc/{proc.proc.pid}/environ").read().split("\0")
+        assert "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST" in env, exe   # what it was started with
+    # the test process itself: rmw's own LOCALHOST set-up, shared memory among its transports
+    assert _shared_memory_segments(os.getpid()), "the test process maps no shared memory"
+    assert not graph.stopped() and graph.session.safety.get("mode") == "1", graph.session.safety

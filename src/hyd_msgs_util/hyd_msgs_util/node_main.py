@@ -69,10 +69,14 @@ def _request_stop(signum, frame) -> None:
 
 DISCOVERY_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 DISCOVERY_DEFAULT = "LOCALHOST"
+STATIC_PEERS_ENV = "ROS_STATIC_PEERS"
+RMW_OWN_RANGE = "SYSTEM_DEFAULT"
+"""The range rmw is told when the localhost profile configures the participant itself."""
 
 
 DDS_PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 DDS_PROFILES_FILE = "fastdds_profiles.xml"
+DDS_LOCALHOST_PROFILES_FILE = "fastdds_localhost.xml"
 
 
 def default_discovery_to_localhost() -> str:
@@ -80,21 +84,38 @@ def default_discovery_to_localhost() -> str:
     (SUBNET for a rig PC on the lab network), else LOCALHOST -- a graph that drives 157 kN must not
     pick up commands from a colleague's machine by default (Jazzy's own default is SUBNET).
     Also the middleware's profile (default_dds_profiles). Read by the middleware at rclpy.init,
-    so it must be called before that."""
-    default_dds_profiles()
-    return os.environ.setdefault(DISCOVERY_ENV, DISCOVERY_DEFAULT)
+    so it must be called before that. Returns the range the process keeps to (LOCALHOST also
+    when rmw is told SYSTEM_DEFAULT for it, see default_dds_profiles)."""
+    wanted = os.environ.setdefault(DISCOVERY_ENV, DISCOVERY_DEFAULT)
+    if _is_localhost_profile(default_dds_profiles(wanted)):
+        # (also in a child of such a process: SYSTEM_DEFAULT and this file, inherited)
+        os.environ[DISCOVERY_ENV] = RMW_OWN_RANGE
+        return DISCOVERY_DEFAULT
+    return wanted
 
 
-def default_dds_profiles() -> str:
+def default_dds_profiles(discovery: str = "") -> str:
     """Fast DDS's XML profile for this process: $FASTRTPS_DEFAULT_PROFILES_FILE if the operator
-    set it, else config/fastdds_profiles.xml (reliable writers repair a lost datagram within
-    ~60 ms instead of 3 s: why, in the file). '' if neither is there (Fast DDS's own defaults)."""
+    set it, else one of config/: on one machine (`discovery` LOCALHOST, no static peers)
+    fastdds_localhost.xml -- UDP on the loopback instead of rmw's shared memory, whose port
+    health check stalled the loop 333 ms when a reader joined (why, in the file) -- otherwise
+    fastdds_profiles.xml (reliable writers repair a lost datagram within ~60 ms instead of 3 s:
+    why, in the file). '' if the file is not there (Fast DDS's own defaults)."""
     if DDS_PROFILES_ENV not in os.environ:
+        alone = discovery == DISCOVERY_DEFAULT and not os.environ.get(STATIC_PEERS_ENV, "").strip()
         try:
-            os.environ[DDS_PROFILES_ENV] = str(config_path(DDS_PROFILES_FILE))
+            os.environ[DDS_PROFILES_ENV] = str(config_path(
+                DDS_LOCALHOST_PROFILES_FILE if alone else DDS_PROFILES_FILE))
         except ConfigError:
             return ""
     return os.environ[DDS_PROFILES_ENV]
+
+
+def _is_localhost_profile(path: str) -> bool:
+    try:
+        return bool(path) and path == str(config_path(DDS_LOCALHOST_PROFILES_FILE))
+    except ConfigError:
+        return False
 
 
 def init_with_signal_stop(args=None) -> None:
