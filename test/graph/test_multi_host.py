@@ -48,8 +48,10 @@ STOP_S = 20.0
 def host_env(domain: int = DOMAIN_ID, discovery: str = "SUBNET") -> dict:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE=discovery)
-    if discovery == "SUBNET":
-        env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"   # no shared memory: the link carries it all
+    # no FASTDDS_BUILTIN_TRANSPORTS: the nodes' own default on SUBNET is UDP only
+    # (node_main.default_discovery_to_localhost), and it must hold here -- /dev/shm is one for
+    # all the namespaces, and shared memory would carry the data past the link
+    env.pop("FASTDDS_BUILTIN_TRANSPORTS", None)
     return env
 
 

@@ -77,6 +77,7 @@ RMW_OWN_RANGE = "SYSTEM_DEFAULT"
 DDS_PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 DDS_PROFILES_FILE = "fastdds_profiles.xml"
 DDS_LOCALHOST_PROFILES_FILE = "fastdds_localhost.xml"
+BUILTIN_TRANSPORTS_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
 
 
 def default_discovery_to_localhost() -> str:
@@ -91,6 +92,10 @@ def default_discovery_to_localhost() -> str:
         # (also in a child of such a process: SYSTEM_DEFAULT and this file, inherited)
         os.environ[DISCOVERY_ENV] = RMW_OWN_RANGE
         return DISCOVERY_DEFAULT
+    if wanted == "SUBNET":
+        # rmw takes Fast DDS's own transports here, which honour this: UDP among the processes
+        # of one machine too, as on the loopback (the shared-memory stall: fastdds_localhost.xml)
+        os.environ.setdefault(BUILTIN_TRANSPORTS_ENV, "UDPv4")
     return wanted
 
 
