@@ -60,7 +60,7 @@ def observe_both_domains(probe):
 
 
 def test_discovery_defaults_to_localhost_and_an_operator_setting_wins(monkeypatch):
-    from hyd_msgs_util.node_main import DDS_PROFILES_ENV, STATIC_PEERS_ENV
+    from hyd_msgs_util.node_main import BUILTIN_TRANSPORTS_ENV, DDS_PROFILES_ENV, STATIC_PEERS_ENV
     # a copy: what the code sets must not outlive the test (monkeypatch undoes only what it set
     # itself -- a profile file left in this process's environment went to every later node)
     monkeypatch.setattr(os, "environ", dict(os.environ))
@@ -77,18 +77,18 @@ def test_discovery_defaults_to_localhost_and_an_operator_setting_wins(monkeypatc
         monkeypatch.delenv(DDS_PROFILES_ENV, raising=False)
         for k, v in env.items():
             monkeypatch.setenv(k, v)
-        monkeypatch.delenv("FASTDDS_BUILTIN_TRANSPORTS", raising=False)
+        monkeypatch.delenv(BUILTIN_TRANSPORTS_ENV, raising=False)
         assert default_discovery_to_localhost() == env[DISCOVERY_ENV]
         assert os.environ[DISCOVERY_ENV] == env[DISCOVERY_ENV]          # rmw's own set-up
         assert Path(os.environ[DDS_PROFILES_ENV]).name == "fastdds_profiles.xml"
         # on the segment Fast DDS's own transports, UDP only (rmw forces shared memory with
         # static peers on LOCALHOST: README, "Discovery")
-        assert os.environ.get("FASTDDS_BUILTIN_TRANSPORTS") == (
+        assert os.environ.get(BUILTIN_TRANSPORTS_ENV) == (
             "UDPv4" if env[DISCOVERY_ENV] == "SUBNET" else None)
-    monkeypatch.setenv("FASTDDS_BUILTIN_TRANSPORTS", "DEFAULT")   # the operator's choice wins
+    monkeypatch.setenv(BUILTIN_TRANSPORTS_ENV, "DEFAULT")   # the operator's choice wins
     monkeypatch.setenv(DISCOVERY_ENV, "SUBNET")
     default_discovery_to_localhost()
-    assert os.environ["FASTDDS_BUILTIN_TRANSPORTS"] == "DEFAULT"
+    assert os.environ[BUILTIN_TRANSPORTS_ENV] == "DEFAULT"
 
 
 NS = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}

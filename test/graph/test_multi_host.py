@@ -34,6 +34,7 @@ from support.isolation import DOMAIN_ID, FULL_RUN, node_echo
 from hyd_backstepping.experiments.acceptance import REQUIREMENT
 from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import NodeProcess
+from hyd_msgs_util.node_main import BUILTIN_TRANSPORTS_ENV
 
 WHY_NOT = netns.unavailable()
 pytestmark = pytest.mark.skipif(bool(WHY_NOT), reason=WHY_NOT or "")
@@ -51,7 +52,7 @@ def host_env(domain: int = DOMAIN_ID, discovery: str = "SUBNET") -> dict:
     # no FASTDDS_BUILTIN_TRANSPORTS: the nodes' own default on SUBNET is UDP only
     # (node_main.default_discovery_to_localhost), and it must hold here -- /dev/shm is one for
     # all the namespaces, and shared memory would carry the data past the link
-    env.pop("FASTDDS_BUILTIN_TRANSPORTS", None)
+    env.pop(BUILTIN_TRANSPORTS_ENV, None)
     return env
 
 

@@ -69,6 +69,7 @@ def _request_stop(signum, frame) -> None:
 
 DISCOVERY_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 DISCOVERY_DEFAULT = "LOCALHOST"
+DISCOVERY_SEGMENT = "SUBNET"
 STATIC_PEERS_ENV = "ROS_STATIC_PEERS"
 RMW_OWN_RANGE = "SYSTEM_DEFAULT"
 """The range rmw is told when the localhost profile configures the participant itself."""
@@ -78,6 +79,8 @@ DDS_PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 DDS_PROFILES_FILE = "fastdds_profiles.xml"
 DDS_LOCALHOST_PROFILES_FILE = "fastdds_localhost.xml"
 BUILTIN_TRANSPORTS_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
+UDP_ONLY = "UDPv4"
+"""Fast DDS's built-in transports on the segment: UDP only, no shared memory."""
 
 
 def default_discovery_to_localhost() -> str:
@@ -92,10 +95,10 @@ def default_discovery_to_localhost() -> str:
         # (also in a child of such a process: SYSTEM_DEFAULT and this file, inherited)
         os.environ[DISCOVERY_ENV] = RMW_OWN_RANGE
         return DISCOVERY_DEFAULT
-    if wanted == "SUBNET":
+    if wanted == DISCOVERY_SEGMENT:
         # rmw takes Fast DDS's own transports here, which honour this: UDP among the processes
         # of one machine too, as on the loopback (the shared-memory stall: fastdds_localhost.xml)
-        os.environ.setdefault(BUILTIN_TRANSPORTS_ENV, "UDPv4")
+        os.environ.setdefault(BUILTIN_TRANSPORTS_ENV, UDP_ONLY)
     return wanted
 
 
