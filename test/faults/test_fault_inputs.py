@@ -301,12 +301,27 @@ def plant_report(diag):
     return {}
 
 
+HOLD_S = 0.1
+"""After a bad command the valid pump commands pause this long (or until the bad one's refusal is
+seen): the pump topic keeps only the newest message (LOOP_COMMAND_QOS, depth 1), so the next valid
+one would supersede a bad pump command in the node's queue unless the node took it in the 0-20 ms
+to the probe's next tick -- in CI an I/O bridge busy that long never saw 'pump not CDR' and the
+test waited 5 s for its refusal."""
+VALID_BETWEEN = 3
+"""Valid pump commands sent between two bad ones. A bad command sent right after a valid one
+supersedes that one the same way (a stalled simulator then counted 'no actuator pump command for
+245 ms' across two holds); with three between, the newest valid command a node has taken is at
+most HOLD_S + 40 ms old -- inside the actuator edge's 0.2 s command-age limit."""
+
+
 def inject_actuator_faults(probe, diag, refused=None):
     """Valid commands first (2 V, mode 2, 50 bar), then every bad one; the plant's report after.
     `refused(n)`, if given, is true once the node under test has refused n bad commands: each bad
     command then waits for its own refusal (up to 5 s) before the next goes out. Without it they
-    go 50 ms apart -- too close for a latched topic (keep last 1): in CI a busy receiver took only
-    the newer of two bad valve patterns, or the probe the newer of two all-stop requests."""
+    go at least HOLD_S apart (the latched topics keep last 1: in CI a busy receiver of two bad
+    valve patterns 50 ms apart took only the newer, and the probe the newer of two all-stop
+    requests). Either way no valid pump command follows a bad one within HOLD_S unless it was
+    refused, and VALID_BETWEEN valid ones go out between two bad ones."""
     pubs = {t.name: probe.publisher(t, ty) for t, ty in (
         (contract.PUMP_VOLTAGE, JointState), (contract.VALVES, UInt8MultiArray),
         (contract.LOAD_PRESSURE, FluidPressure))}
@@ -320,16 +335,27 @@ def inject_actuator_faults(probe, diag, refused=None):
         return float(plant_report(diag).get("pump_voltage_v", "nan")) == pytest.approx(2.0, abs=0.01)
     probe.spin_until(valid_2v_on_the_plant, 15.0, "the valid 2 V command on the plant")
     # the valid command goes on every 20 ms, as a selector's would (the actuator edge has its own
-    # command-age limit, 0.2 s: a command not repeated falls to 0 V), the bad ones in between
-    keep = probe.node.create_timer(0.02, lambda: pubs[contract.PUMP_VOLTAGE.name].publish(
-        messages.pump_voltage_msg(2.0, 0)))
+    # command-age limit, 0.2 s: a command not repeated falls to 0 V), paused after each bad one
+    pending = {"n": 0, "until": 0.0, "valid_sent": 0}
+
+    def keep_alive():
+        if time.monotonic() < pending["until"] and not (refused is not None and refused(pending["n"])):
+            return
+        pubs[contract.PUMP_VOLTAGE.name].publish(messages.pump_voltage_msg(2.0, 0))
+        pending["valid_sent"] += 1
+    keep = probe.node.create_timer(0.02, keep_alive)
     cases = actuator_cases()
     try:
         for n, (label, topic, m) in enumerate(cases, 1):
+            pending.update(n=n, until=time.monotonic() + HOLD_S)
+            sent = pending["valid_sent"]
             pubs[topic.name].publish(m)
-            probe.spin_for(0.05)
             if refused is not None:
                 probe.spin_until(lambda: refused(n), 5.0, f"the refusal of bad command {n} ({label})")
+            # valid commands between two bad ones: the bad one sent right after the last of them
+            # may supersede it in turn, so three (the command age stays within HOLD_S + 40 ms)
+            probe.spin_until(lambda: pending["valid_sent"] >= sent + VALID_BETWEEN, 1.0,
+                             f"{VALID_BETWEEN} valid commands after bad command {n}")
         probe.spin_for(1.3)   # the next 1 Hz report
     finally:
         probe.node.destroy_timer(keep)
