@@ -31,6 +31,7 @@ import pytest
 
 from support import netns
 from support.isolation import DOMAIN_ID, FULL_RUN, node_echo
+from support.stall_witness import StallWitness
 from hyd_backstepping.experiments.acceptance import REQUIREMENT
 from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import NodeProcess
@@ -60,6 +61,13 @@ def host_env(domain: int = DOMAIN_ID, discovery: str = "SUBNET") -> dict:
 def segment():
     with netns.Segment(["rig", "control", "bystander"]) as seg:
         yield seg
+
+
+@pytest.fixture(scope="module")
+def witness(tmp_path_factory):
+    """What the machine itself did during the real-time runs (support/stall_witness.py)."""
+    with StallWitness(tmp_path_factory.mktemp("stall_witness")) as w:
+        yield w
 
 
 def launcher(segment, host: str, *args: str, env: dict) -> NodeProcess:
@@ -96,13 +104,17 @@ def _events(text: str) -> list[dict]:
     return [json.loads(line) for line in text.splitlines() if line.startswith("{")]
 
 
-def client(segment, host: str, *args: str, env: dict | None = None, timeout: float = 300.0):
+def client(segment, host: str, *args: str, env: dict | None = None, timeout: float = 300.0,
+           witness: StallWitness | None = None):
     """Run the client on `host` to its end; its JSON events (AssertionError with its output if
-    it failed)."""
+    it failed, and with what `witness` saw of the machine meanwhile)."""
+    t0 = time.time()
     done = subprocess.run([*segment.prefix(host), sys.executable, str(CLIENT), *args],
                           env=env or host_env(), capture_output=True, text=True, timeout=timeout)
+    seen = f"\n{witness.report(t0, time.time())}" if witness is not None else ""
     assert done.returncode == 0, (f"client {' '.join(args)} on {host} ended with "
-                                  f"{done.returncode}:\n{done.stdout[-4000:]}\n{done.stderr[-4000:]}")
+                                  f"{done.returncode}:\n{done.stdout[-4000:]}\n{done.stderr[-4000:]}"
+                                  f"{seen}")
     return _events(done.stdout)
 
 
@@ -170,7 +182,7 @@ def main_job_across(segment, trajectory: str) -> str:
         rig.stop(STOP_S)
 
 
-def test_real_time_across_the_link_and_its_latency_against_a_ping_pong(segment):
+def test_real_time_across_the_link_and_its_latency_against_a_ping_pong(segment, witness):
     """No trip, no fault, every sample's truth, and the latency measured; the errors are printed
     beside the same run on one machine, not asserted: on this 2-core VM the loop leaves samples
     unanswered on a slow spell, on one machine as across the link (a speed, not a behaviour --
@@ -186,23 +198,26 @@ def test_real_time_across_the_link_and_its_latency_against_a_ping_pong(segment):
     with one_host(segment, "rig"):        # the baseline: the same loop on one machine
         base = client(segment, "rig", "run", SHORT_SET[0], env=host_env(discovery="LOCALHOST"))[0]
     local = base["latency"]
+    t0 = time.time()
     with two_hosts(segment):
-        runs = runs_of(client(segment, "control", "run", *TEST_SET))
+        runs = runs_of(client(segment, "control", "run", *TEST_SET, witness=witness))
+    machine = witness.report(t0, time.time())
     print(f"\nreal time across the link: UDP ping-pong p50 {ping['p50_ms']:.3f} ms, "
           f"p99 {ping['p99_ms']:.3f} ms, max {ping['max_ms']:.3f} ms; the loop on one machine "
           f"({SHORT_SET[0]}): latency p50 {local['command_age_p50_ms']:.3f} p99 "
           f"{local['command_age_p99_ms']:.3f} max {local['command_age_max_ms']:.3f} ms, max |e| "
-          f"{base['max_error_m'] * 1e6:.1f} um")
+          f"{base['max_error_m'] * 1e6:.1f} um\n  {machine}")
     for name in TEST_SET:
         r = runs[name]
         lat = r["latency"]
         print(f"{_run_line(r)} (p50 {lat['command_age_p50_ms'] / ping['p50_ms']:.1f} x the "
               f"ping-pong's)")
-        assert r["faults"] == 0 and r["missing"] == 0, r
+        assert r["faults"] == 0 and r["missing"] == 0, (r, machine)
         assert 0.0 < lat["command_age_p50_ms"] <= lat["command_age_p99_ms"] <= lat["command_age_max_ms"]
 
 
-def test_the_cable_pulled_mid_move_stops_the_rig_and_a_reset_after_it_is_back_runs(segment, tmp_path):
+def test_the_cable_pulled_mid_move_stops_the_rig_and_a_reset_after_it_is_back_runs(segment, tmp_path,
+                                                                                    witness):
     from hyd_msgs_util.bag_reader import read
     from hyd_msgs_util.bag_summary import sample_arrays, stamp_gaps
     with two_hosts(segment, control_args=("--record", str(tmp_path))) as (rig, control):
@@ -217,7 +232,9 @@ def test_the_cable_pulled_mid_move_stops_the_rig_and_a_reset_after_it_is_back_ru
             code, out = finish(move, 60.0)
             assert code == 0, out
             moved = _events(out)
-            recovered = client(segment, "control", "recover", "poly-10mm-2s")
+            t_recover = time.time()
+            recovered = client(segment, "control", "recover", "poly-10mm-2s", witness=witness)
+            machine = witness.report(t_recover, time.time())
         finally:
             watch.terminate()
             _, watched_out = finish(watch, 20.0)
@@ -243,8 +260,8 @@ def test_the_cable_pulled_mid_move_stops_the_rig_and_a_reset_after_it_is_back_ru
     assert 0.0 < zero["t"] - down < 0.2 and zero["u"] == 0.0, zero
     assert "watchdog" in watchdog.lower()
     run = runs_of(recovered)["poly-10mm-2s"]
-    assert run["faults"] == 0 and run["missing"] == 0, run
-    print(f"  poly-10mm-2s after the reset: max |e| {run['max_error_m'] * 1e6:.1f} um {_verdict(run)}")
+    assert run["faults"] == 0 and run["missing"] == 0, (run, machine)
+    print(f"  after the reset:\n{_run_line(run)}\n  {machine}")
     # the recorder's report of what it missed is what its bag lacks
     # the bag by its first part's name (the recorder splits it into <name>, <name>_1, ...)
     bag = min((p for p in tmp_path.iterdir() if p.is_dir()), key=lambda p: len(p.name))
@@ -254,21 +271,24 @@ def test_the_cable_pulled_mid_move_stops_the_rig_and_a_reset_after_it_is_back_ru
 
 
 @pytest.mark.skipif(bool(netns.no_nft()), reason=netns.no_nft() or "")
-def test_datagrams_lost_on_the_link(segment):
+def test_datagrams_lost_on_the_link(segment, witness):
     """1 % of the UDP datagrams into and out of the control PC lost at random (nftables): no
     trip and no fault -- every reference point in time (with Fast DDS's 3 s heartbeat, not
     config/fastdds_profiles.xml's 50 ms: 1321-1826 of the answers 0 V, 3-8 mm off)."""
     with two_hosts(segment):
         segment.drop("control", 10)
+        t0 = time.time()
         try:
-            runs = runs_of(client(segment, "control", "run", *TEST_SET))
+            runs = runs_of(client(segment, "control", "run", *TEST_SET, witness=witness))
         finally:
             segment.drop("control", 0)
+    machine = witness.report(t0, time.time())
     print("\n1 % of the datagrams lost both ways:")
     for name in TEST_SET:
         print(_run_line(runs[name]))
+    print(f"  {machine}")
     for r in runs.values():
-        assert r["faults"] == 0 and r["missing"] == 0, r
+        assert r["faults"] == 0 and r["missing"] == 0, (r, machine)
 
 
 def _verdict(run: dict) -> str:

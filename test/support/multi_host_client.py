@@ -142,13 +142,15 @@ def cmd_recover(args) -> int:
     from hyd_msgs_util.stop_causes import StopCause
     trajectories = _trajectories()
     session = _session(args)
+    latency = _selector_latency(session)
     try:
         session.wait_for_nodes(["plant_sim", "selector", "reference", session.controller])
         session.prepare_rig(LOAD_PRESSURE, reset=(StopCause.WATCHDOG,))
         say(event="reset", resets=[[c.value, cause] for c, cause in session.resets])
         for name in args.trajectories:
             r = session.run_trajectory(trajectories[name])
-            say(event="run", **_figures(r))
+            session._pause(1.2)   # the selector's next report (1 Hz) covers the run's end
+            say(event="run", **_figures(r), latency=dict(latency))
         session.idle()
     finally:
         session.close()
