@@ -51,7 +51,11 @@ class StallWitness:
         for p in self.procs:
             p.terminate()
         for p in self.procs:
-            p.wait(5.0)
+            try:
+                p.wait(5.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
 
     def stalls(self, t0: float, t1: float) -> list[Stall]:
         out = []
