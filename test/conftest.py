@@ -63,6 +63,29 @@ def trace_load(request):
             f.write(f"    {o}\n")
 
 
+WITNESS = pytest.StashKey()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def witness(request, tmp_path_factory):
+    """A stall witness on every CPU for the whole run (support/stall_witness.py): what this VM did
+    to the CPUs -- a failed test's report gets it as its 'machine' section, and the real-time
+    tests print it beside their figures."""
+    from support.stall_witness import StallWitness
+    with StallWitness(tmp_path_factory.mktemp("stall_witness")) as w:
+        request.config.stash[WITNESS] = w
+        yield w
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    w = item.config.stash.get(WITNESS, None)
+    if w is not None and report.failed and call.when == "call":
+        report.sections.append(("machine", w.report(call.start, call.stop)))
+
+
 @pytest.fixture(scope="session")
 def ros():
     """rclpy initialised once for the session (in this test process)."""

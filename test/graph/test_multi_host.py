@@ -63,13 +63,6 @@ def segment():
         yield seg
 
 
-@pytest.fixture(scope="module")
-def witness(tmp_path_factory):
-    """What the machine itself did during the real-time runs (support/stall_witness.py)."""
-    with StallWitness(tmp_path_factory.mktemp("stall_witness")) as w:
-        yield w
-
-
 def launcher(segment, host: str, *args: str, env: dict) -> NodeProcess:
     return NodeProcess("hyd_backstepping", "graph", args=list(args), env=env, echo=node_echo(),
                        name=f"graph@{host}", prefix=segment.prefix(host))

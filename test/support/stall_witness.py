@@ -5,8 +5,10 @@ steal time (/proc/stat) over the last ~0.1 s.
 Why: a loop process that stops for 50 ms trips the selector's watchdog, as it must. On this VM a
 CPU is sometimes not there at all -- the hypervisor runs something else (steal): the witness,
 above every loop thread, then wakes late too (measured here: up to 22 ms, each with ~20 ms of
-steal). A real-time test that trips prints what the witness saw during its run, so that a trip on
-a stalled machine reads differently from one on a software fault. It changes no outcome.
+steal). test/conftest.py runs it for the whole test run: a failed test's report has a 'machine'
+section with what it saw meanwhile, and the real-time tests across two hosts print it beside
+their figures -- so that a trip on a stalled machine reads differently from one on a software
+fault. It changes no outcome.
 
 Run as a script: `stall_witness.py <cpu> <file>` (the lines: wall time [s], lateness [ms], steal
 [ms]; the first line says whether SCHED_FIFO was granted).
@@ -20,7 +22,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-PERIOD_S = 0.002
+PERIOD_S = 0.005
+"""Its sleep [s]: 200 wake-ups a second per CPU (a stall shows as lateness whatever the period)."""
 LATE_MS = 5.0
 """A wake-up this much later than asked is noted [ms] (the scheduler's own latency here: < 1 ms)."""
 MS_PER_TICK = 1000.0 / os.sysconf("SC_CLK_TCK")
@@ -115,7 +118,7 @@ def _watch(cpu: int, path: str) -> None:
                 now = steal()
                 out.write(f"{time.time():.3f} {late:.1f} {(now - noted) * MS_PER_TICK:.0f}\n")
                 noted, n = now, 0
-            elif n >= 50:   # the steal of the last ~0.1 s goes with a late wake-up
+            elif n >= 20:   # the steal of the last ~0.1 s goes with a late wake-up
                 noted, n = steal(), 0
 
 
