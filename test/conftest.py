@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gc
 import os
+import time
 
 from support.isolation import DOMAIN_ID, LOG_DIR, node_echo  # first: before rclpy anywhere
 
@@ -41,7 +42,6 @@ def trace_load(request):
         yield
         return
     import threading
-    import time
     t0, c0 = time.monotonic(), time.process_time()
     yield
     others = []
@@ -75,6 +75,13 @@ def witness(request, tmp_path_factory):
     with StallWitness(tmp_path_factory.mktemp("stall_witness")) as w:
         request.config.stash[WITNESS] = w
         yield w
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    """The machine over the whole run, as the witness saw it (one line at the end)."""
+    w = config.stash.get(WITNESS, None)
+    if w is not None:
+        terminalreporter.write_line(f"this run's {w.report(w.started, time.time())}")
 
 
 @pytest.hookimpl(hookwrapper=True)

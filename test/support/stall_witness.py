@@ -44,8 +44,11 @@ class StallWitness:
         self.files = {cpu: Path(directory) / f"stall_witness_cpu{cpu}.txt"
                       for cpu in sorted(os.sched_getaffinity(0))}
         self.procs: list[subprocess.Popen] = []
+        self.started = 0.0
+        """Wall time the witnesses were started [s]."""
 
     def __enter__(self) -> "StallWitness":
+        self.started = time.time()
         for cpu, path in self.files.items():
             self.procs.append(subprocess.Popen([sys.executable, __file__, str(cpu), str(path)]))
         return self
