@@ -31,7 +31,6 @@ import pytest
 
 from support import netns
 from support.isolation import DOMAIN_ID, FULL_RUN, node_echo
-from support.stall_witness import StallWitness
 from hyd_backstepping.experiments.acceptance import REQUIREMENT
 from hyd_msgs_util.config_files import config_path, load_yaml
 from hyd_msgs_util.launcher import NodeProcess
@@ -97,17 +96,13 @@ def _events(text: str) -> list[dict]:
     return [json.loads(line) for line in text.splitlines() if line.startswith("{")]
 
 
-def client(segment, host: str, *args: str, env: dict | None = None, timeout: float = 300.0,
-           witness: StallWitness | None = None):
+def client(segment, host: str, *args: str, env: dict | None = None, timeout: float = 300.0):
     """Run the client on `host` to its end; its JSON events (AssertionError with its output if
-    it failed, and with what `witness` saw of the machine meanwhile)."""
-    t0 = time.time()
+    it failed; the report's 'machine' section says what the CPUs did meanwhile, test/conftest.py)."""
     done = subprocess.run([*segment.prefix(host), sys.executable, str(CLIENT), *args],
                           env=env or host_env(), capture_output=True, text=True, timeout=timeout)
-    seen = f"\n{witness.report(t0, time.time())}" if witness is not None else ""
     assert done.returncode == 0, (f"client {' '.join(args)} on {host} ended with "
-                                  f"{done.returncode}:\n{done.stdout[-4000:]}\n{done.stderr[-4000:]}"
-                                  f"{seen}")
+                                  f"{done.returncode}:\n{done.stdout[-4000:]}\n{done.stderr[-4000:]}")
     return _events(done.stdout)
 
 
@@ -193,7 +188,7 @@ def test_real_time_across_the_link_and_its_latency_against_a_ping_pong(segment, 
     local = base["latency"]
     t0 = time.time()
     with two_hosts(segment):
-        runs = runs_of(client(segment, "control", "run", *TEST_SET, witness=witness))
+        runs = runs_of(client(segment, "control", "run", *TEST_SET))
     machine = witness.report(t0, time.time())
     print(f"\nreal time across the link: UDP ping-pong p50 {ping['p50_ms']:.3f} ms, "
           f"p99 {ping['p99_ms']:.3f} ms, max {ping['max_ms']:.3f} ms; the loop on one machine "
@@ -205,7 +200,7 @@ def test_real_time_across_the_link_and_its_latency_against_a_ping_pong(segment, 
         lat = r["latency"]
         print(f"{_run_line(r)} (p50 {lat['command_age_p50_ms'] / ping['p50_ms']:.1f} x the "
               f"ping-pong's)")
-        assert r["faults"] == 0 and r["missing"] == 0, (r, machine)
+        assert r["faults"] == 0 and r["missing"] == 0, r
         assert 0.0 < lat["command_age_p50_ms"] <= lat["command_age_p99_ms"] <= lat["command_age_max_ms"]
 
 
@@ -226,7 +221,7 @@ def test_the_cable_pulled_mid_move_stops_the_rig_and_a_reset_after_it_is_back_ru
             assert code == 0, out
             moved = _events(out)
             t_recover = time.time()
-            recovered = client(segment, "control", "recover", "poly-10mm-2s", witness=witness)
+            recovered = client(segment, "control", "recover", "poly-10mm-2s")
             machine = witness.report(t_recover, time.time())
         finally:
             watch.terminate()
@@ -253,7 +248,7 @@ def test_the_cable_pulled_mid_move_stops_the_rig_and_a_reset_after_it_is_back_ru
     assert 0.0 < zero["t"] - down < 0.2 and zero["u"] == 0.0, zero
     assert "watchdog" in watchdog.lower()
     run = runs_of(recovered)["poly-10mm-2s"]
-    assert run["faults"] == 0 and run["missing"] == 0, (run, machine)
+    assert run["faults"] == 0 and run["missing"] == 0, run
     print(f"  after the reset:\n{_run_line(run)}\n  {machine}")
     # the recorder's report of what it missed is what its bag lacks
     # the bag by its first part's name (the recorder splits it into <name>, <name>_1, ...)
@@ -272,7 +267,7 @@ def test_datagrams_lost_on_the_link(segment, witness):
         segment.drop("control", 10)
         t0 = time.time()
         try:
-            runs = runs_of(client(segment, "control", "run", *TEST_SET, witness=witness))
+            runs = runs_of(client(segment, "control", "run", *TEST_SET))
         finally:
             segment.drop("control", 0)
     machine = witness.report(t0, time.time())
@@ -281,7 +276,7 @@ def test_datagrams_lost_on_the_link(segment, witness):
         print(_run_line(runs[name]))
     print(f"  {machine}")
     for r in runs.values():
-        assert r["faults"] == 0 and r["missing"] == 0, (r, machine)
+        assert r["faults"] == 0 and r["missing"] == 0, r
 
 
 def _verdict(run: dict) -> str:
